@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -40,6 +41,8 @@ class Bathymetry:
     values: str = "depth"
     values_reason: str = ""
     notes: list = field(default_factory=list)
+    #: the CRS named for a file that has none (``--crs``), else None
+    given_crs: str | None = None
 
     def __post_init__(self):
         self.crs = parse_crs(self.crs)
@@ -98,12 +101,14 @@ class Bathymetry:
             if band < 1 or band > src.count:
                 raise BathymetryError(f"{p}: has {src.count} band(s); band {band} does not exist")
             src_crs = src.crs
+            given_crs = None
             if src_crs is None:
                 if crs is None:
                     raise BathymetryError(
                         f"{p}: the raster has no CRS; name one with --crs (e.g. --crs EPSG:32619)"
                     )
                 src_crs = parse_crs(crs)
+                given_crs = crs_to_string(src_crs)
             else:
                 src_crs = parse_crs(src_crs.to_wkt())
             t = src.transform
@@ -139,6 +144,7 @@ class Bathymetry:
             arr = src.read(band, window=window, masked=False).astype(np.float64)
             nodata = src.nodatavals[band - 1]
             wt = src.window_transform(window) if window is not None else t
+            hint = metadata_hint(src, band) if values == "auto" else None
         notes = []
         invalid = ~np.isfinite(arr)
         if nodata is not None and np.isfinite(nodata):
@@ -158,7 +164,7 @@ class Bathymetry:
         if not np.isfinite(arr).any():
             where = " inside the area of interest" if aoi is not None else ""
             raise BathymetryError(f"{p}: every cell{where} is nodata; nothing to plan on")
-        decided, reason = _decide_values(arr, values)
+        decided, reason = decide_values(ValueStats().add(arr), values, hint, path=p)
         depth = -arr if decided == "elevation" else arr.copy()
         if src_crs.is_geographic:
             depth, wt, src_crs, note = _reproject_to_utm(depth, wt, src_crs)
@@ -182,7 +188,7 @@ class Bathymetry:
                 "it must span at least 3 x 3"
             )
         bathy = cls(depth, wt, src_crs, source=str(p), sha256=sha256_file(p), values=decided,
-                    values_reason=reason, notes=notes)
+                    values_reason=reason, notes=notes, given_crs=given_crs)
         if aoi is not None and aoi.get("geometry_lonlat") is not None:
             bathy._mask_outside(aoi["geometry_lonlat"])
         if not bathy.valid.any():
@@ -362,19 +368,169 @@ def _fmt_bounds(b):
     return ", ".join(f"{v:.6g}" for v in b)
 
 
-def _decide_values(arr: np.ndarray, values: str):
-    v = arr[np.isfinite(arr)]
+#: Drying heights (the negative values of a depth grid: seafloor that dries at low tide) stay
+#: within the tidal range, which is nowhere more than about 16 m. Negative values beyond this
+#: cannot be drying heights, so a grid holding many of them is not a depth grid.
+DRYING_MAX_M = 20.0
+#: A sign held by at most this share of the valid values is "essentially absent".
+SIGN_MINOR_SHARE = 0.05
+#: Of the negative values, at least this share must lie below -DRYING_MAX_M for them to be taken
+#: as seafloor below sea level (elevations) rather than drying heights.
+DEEP_NEGATIVE_SHARE = 0.10
+
+_DEPTH_WORDS = re.compile(r"\b(depths?|soundings?)\b", re.IGNORECASE)
+_ELEV_WORDS = re.compile(r"\b(elevations?|heights?|altitudes?|topo(graphy)?|dem)\b", re.IGNORECASE)
+_POSITIVE = re.compile(r"\bpositive[\s_=:]*(up|down)\b", re.IGNORECASE)
+
+
+@dataclass
+class ValueStats:
+    """Counts of the valid values that decide how a raster's numbers are read (accumulated
+    over the whole raster, or tile by tile for a streamed one)."""
+
+    n_valid: int = 0
+    n_negative: int = 0  # values < 0
+    n_deep_negative: int = 0  # values < -DRYING_MAX_M
+    min_value: float = math.inf
+    max_value: float = -math.inf
+
+    def add(self, values) -> "ValueStats":
+        v = np.asarray(values, dtype=np.float64)
+        v = v[np.isfinite(v)]
+        if v.size:
+            self.n_valid += int(v.size)
+            self.n_negative += int(np.count_nonzero(v < 0))
+            self.n_deep_negative += int(np.count_nonzero(v < -DRYING_MAX_M))
+            self.min_value = min(self.min_value, float(v.min()))
+            self.max_value = max(self.max_value, float(v.max()))
+        return self
+
+    @property
+    def negative_share(self) -> float:
+        return self.n_negative / self.n_valid if self.n_valid else 0.0
+
+
+def metadata_hint(src, band: int = 1):
+    """What a raster's own metadata says its values are: ``(hint, evidence)``.
+
+    ``hint`` is ``"depth"``, ``"elevation"``, ``"conflict"`` (the metadata says both) or None
+    (it says nothing). Evidence, in order: the BAG driver (BAG grids are always elevations,
+    positive up); a ``positive=up|down`` attribute (CF conventions); words in the band's
+    description, the band's and the dataset's metadata (depth / sounding against elevation /
+    height / altitude / topography / DEM).
+    """
+    if getattr(src, "driver", None) == "BAG":
+        return "elevation", "the file is a BAG grid (BAG elevations are positive up)"
+    texts = []
+    try:
+        desc = src.descriptions[band - 1]
+    except (IndexError, TypeError):
+        desc = None
+    if desc:
+        texts.append(("band description", str(desc)))
+    for where, tags in (("band metadata", src.tags(band)), ("metadata", src.tags())):
+        for k, v in (tags or {}).items():
+            if str(k).upper().startswith(("TIFFTAG_DATETIME", "AREA_OR_POINT")):
+                continue
+            texts.append((where, f"{k}={v}"))
+    try:
+        unit = src.units[band - 1]
+    except (IndexError, TypeError):
+        unit = None
+    if unit:
+        texts.append(("band unit", str(unit)))
+    found = {}
+    for where, text in texts:
+        m = _POSITIVE.search(text)
+        if m:
+            kind = "depth" if m.group(1).lower() == "down" else "elevation"
+            found.setdefault(kind, f"{where} says {text.strip()[:60]!r}")
+    if len(found) == 1:
+        (kind, why), = found.items()
+        return kind, why
+    if not found:
+        for where, text in texts:
+            if _DEPTH_WORDS.search(text):
+                found.setdefault("depth", f"{where} {text.strip()[:60]!r} names depths")
+            if _ELEV_WORDS.search(text):
+                found.setdefault("elevation", f"{where} {text.strip()[:60]!r} names elevations")
+    if len(found) == 1:
+        (kind, why), = found.items()
+        return kind, why
+    if len(found) > 1:
+        return "conflict", "; ".join(found.values())
+    return None, ""
+
+
+def _ask_for_values(path, why):
+    return BathymetryError(
+        f"{path}: cannot tell whether the values are depths or elevations ({why}); say which "
+        "with --values depth (positive down) or --values elevation (negative below sea level)"
+    )
+
+
+def decide_values(stats: ValueStats, values: str, hint=None, path="raster"):
+    """How to read a raster's numbers: ``(decided, reason)``, or a BathymetryError asking for
+    ``--values`` when the evidence is weak or contradictory. Never a guess: a plan over land
+    because the sign was guessed is the failure this guards against.
+
+    ``values`` other than ``auto`` is obeyed. Otherwise the file's metadata (``hint``: the
+    ``(hint, evidence)`` pair of :func:`metadata_hint`, or None) decides, unless the numbers plainly contradict it; without metadata
+    the numbers decide:
+
+    * (almost) all values negative (at least 95 %): elevations, seafloor below sea level;
+    * (almost) no negative values (at most 5 %, none of them deeper than
+      :data:`DRYING_MAX_M`, so they can be drying heights): depths, positive down;
+    * both signs in substantial shares, and the negative values reaching well below any drying
+      height (at least 10 % of them below -20 m): elevations of a topo-bathy grid (land
+      positive), as GEBCO, ETOPO, CUDEM and BAG are;
+    * anything else (a few negative values too deep to be drying heights; both signs but the
+      negative values all shallow, as in a depth grid with wide drying banks or an elevation
+      grid of a shallow coast): ambiguous, so ``--values`` must say.
+    """
     if values != "auto":
         return values, f"read as {values}s as requested"
-    neg = float((v < 0).mean())
-    if neg >= 0.5:
+    hint, evidence = hint if hint else (None, "")
+    neg = stats.negative_share
+    pct_neg, pct_pos = 100.0 * neg, 100.0 * (1.0 - neg)
+    deep_of_neg = stats.n_deep_negative / stats.n_negative if stats.n_negative else 0.0
+    if hint == "conflict":
+        raise _ask_for_values(path, f"its metadata says both: {evidence}")
+    if hint == "depth":
+        if neg >= 1.0 - SIGN_MINOR_SHARE:
+            raise _ask_for_values(path, f"its metadata says depths ({evidence}) but "
+                                        f"{pct_neg:.1f} % of the values are negative")
+        return "depth", f"{evidence}: depths, positive down ({pct_pos:.1f} % of values positive)"
+    if hint == "elevation":
+        if stats.n_negative == 0:
+            raise _ask_for_values(path, f"its metadata says elevations ({evidence}) but no value "
+                                        "is below sea level")
+        return "elevation", (f"{evidence}: elevations, negative below sea level "
+                             f"({pct_neg:.1f} % of values negative)")
+    if neg >= 1.0 - SIGN_MINOR_SHARE:
+        return "elevation", (f"{pct_neg:.1f} % of valid values are negative, so they are "
+                             "elevations (negative below sea level)")
+    if neg <= SIGN_MINOR_SHARE and stats.n_deep_negative == 0:
+        extra = ""
+        if stats.n_negative:
+            extra = (f"; the {pct_neg:.1f} % negative values reach only {stats.min_value:.1f} m, "
+                     "like drying heights")
+        return "depth", (f"{pct_pos:.1f} % of valid values are positive, so they are depths "
+                         f"(positive down){extra}")
+    if neg > SIGN_MINOR_SHARE and deep_of_neg >= DEEP_NEGATIVE_SHARE:
         return "elevation", (
-            f"{100 * neg:.1f} % of valid values are negative, so they are elevations "
-            "(negative below sea level)"
-        )
-    return "depth", (
-        f"{100 * (1 - neg):.1f} % of valid values are positive, so they are depths (positive down)"
-    )
+            f"{pct_pos:.1f} % of valid values are above and {pct_neg:.1f} % below 0, and the "
+            f"negative ones reach {stats.min_value:.1f} m, far below any drying height: a "
+            "topo-bathy grid of elevations (land positive, seafloor negative)")
+    if neg <= SIGN_MINOR_SHARE:
+        why = (f"{pct_pos:.1f} % of the values are positive, which says depths, but "
+               f"{stats.n_deep_negative} value(s) reach {stats.min_value:.1f} m, deeper than "
+               "any drying height, as in an elevation grid that is mostly land")
+    else:
+        why = (f"{pct_pos:.1f} % of the values are positive and {pct_neg:.1f} % negative, the "
+               f"negative ones no deeper than {stats.min_value:.1f} m: depths with drying "
+               "heights, or elevations of a shallow coast")
+    raise _ask_for_values(path, why)
 
 
 def _parse_area(area, src_crs, path):

@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..bathymetry import ValueStats, decide_values, metadata_hint
 from ..errors import BathymetryError, FeatureError
 from ..io import atomic_path, check_output
 from .raster import FeatureRaster
@@ -225,11 +226,10 @@ def _read_depth(src, r0, c0, h, w, nodata, decided):
 
 
 def _decide_values_streaming(src, nodata, values, tile, path):
-    """Scan the raster once to decide elevation/depth as Bathymetry.open does for ``auto``."""
+    """Scan the raster once to decide elevation/depth exactly as Bathymetry.open does."""
     from rasterio.windows import Window
 
-    n_valid = 0
-    n_neg = 0
+    stats = ValueStats()
     nan_unflagged = False
     for r0, c0, h, w in _windows(src.height, src.width, tile):
         a = src.read(1, window=Window(c0, r0, w, h))
@@ -238,14 +238,13 @@ def _decide_values_streaming(src, nodata, values, tile, path):
             ok &= a != nodata
         elif nodata is None and not nan_unflagged:
             nan_unflagged = bool(np.isnan(a).any())
-        n_valid += int(ok.sum())
-        n_neg += int((a[ok] < 0).sum())
-    if n_valid == 0:
+        stats.add(a[ok])
+    if stats.n_valid == 0:
         raise BathymetryError(f"{path}: every cell is nodata; nothing to plan on")
     notes = ["NaN cells with no nodata value set were treated as nodata"] if nan_unflagged else []
-    if values != "auto":
-        return values, notes
-    return ("elevation" if n_neg / n_valid >= 0.5 else "depth"), notes
+    hint = metadata_hint(src, 1) if values == "auto" else None
+    decided, _reason = decide_values(stats, values, hint, path=path)
+    return decided, notes
 
 
 def write_geometric_tiled(src_path, out_path, values: str = "auto", crs=None, tile: int = 1024,
