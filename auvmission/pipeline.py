@@ -261,6 +261,7 @@ def run_planner(problem, name: str, iterations=None, time_limit=None, restarts: 
     metrics["time_s"] = wall
     metrics["iterations"] = result.iterations
     v = problem.vehicle
+    b = problem.bathymetry
     plan = SurveyPlan(
         waypoints=result.path,
         crs=crs_to_string(problem.bathymetry.crs),
@@ -270,8 +271,12 @@ def run_planner(problem, name: str, iterations=None, time_limit=None, restarts: 
         seed=seed,
         budget_m=float(problem.budget_m),
         vehicle=getattr(v, "name", None),
-        bathymetry_sha256=getattr(problem.bathymetry, "sha256", None),
+        bathymetry_sha256=getattr(b, "sha256", None),
         metrics=metrics,
         status=result.status,
+        bathymetry_path=str(Path(b.source).resolve()) if getattr(b, "source", None) else None,
+        bathymetry_values=getattr(b, "values", None),
+        bathymetry_crs=getattr(b, "given_crs", None),
+        warnings=list(getattr(problem, "warnings", [])),
     )
     return result, plan

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -12,7 +13,7 @@ import numpy as np
 from . import __version__
 from .errors import InputError
 from .geo import crs_to_string, from_lonlat, parse_crs, to_lonlat
-from .io import atomic_write, jsonable
+from .io import atomic_write, jsonable, sha256_file
 
 
 @dataclass
@@ -30,6 +31,16 @@ class SurveyPlan:
         default_factory=lambda: _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
     )
     status: str = "ok"
+    #: where the bathymetry was when the plan was made (absolute), how its values were read
+    #: ("elevation" / "depth") and the CRS named for a raster without one; see
+    #: :func:`plan_bathymetry`
+    bathymetry_path: str | None = None
+    bathymetry_values: str | None = None
+    bathymetry_crs: str | None = None
+    #: the bathymetry's path relative to the plan file's folder, as read from a saved plan
+    bathymetry_relative: str | None = None
+    #: sentences on what the bathymetry cannot resolve (see ``problem.check_resolution``)
+    warnings: list = field(default_factory=list)
 
     def __post_init__(self):
         wp = np.asarray(self.waypoints, dtype=float)
@@ -51,7 +62,24 @@ class SurveyPlan:
         return np.column_stack([lon, lat])
 
     # ------------------------------------------------------------------ GeoJSON
-    def to_geojson(self) -> dict:
+    def _bathymetry_record(self, folder=None):
+        """The ``bathymetry`` property: where the raster is (absolute, and relative to
+        ``folder``, the plan file's), its SHA-256 and how it was read."""
+        if not (self.bathymetry_path or self.bathymetry_sha256):
+            return None
+        rel = self.bathymetry_relative
+        if self.bathymetry_path and folder is not None:
+            try:
+                rel = os.path.relpath(self.bathymetry_path, start=os.path.abspath(folder))
+            except ValueError:  # another drive (Windows): no relative path
+                rel = None
+        return {"path": self.bathymetry_path, "relative_path": rel,
+                "sha256": self.bathymetry_sha256, "values": self.bathymetry_values,
+                "crs": self.bathymetry_crs}
+
+    def to_geojson(self, folder=None) -> dict:
+        """The plan as a GeoJSON FeatureCollection; ``folder`` (the plan file's) makes the
+        bathymetry's relative path."""
         ll = self.lonlat()
         props = {
             "auvmission_version": __version__,
@@ -65,9 +93,11 @@ class SurveyPlan:
             "length_m": round(self.length_m, 3),
             "vehicle": self.vehicle,
             "bathymetry_sha256": self.bathymetry_sha256,
+            "bathymetry": self._bathymetry_record(folder),
             "metrics": jsonable(self.metrics),
             "created": self.created,
             "status": self.status,
+            "warnings": list(self.warnings),
         }
         return {
             "type": "FeatureCollection",
@@ -84,7 +114,7 @@ class SurveyPlan:
         }
 
     def save(self, path, overwrite: bool = False) -> Path:
-        text = json.dumps(self.to_geojson(), indent=1)
+        text = json.dumps(self.to_geojson(folder=Path(path).parent), indent=1)
         with atomic_write(path, overwrite) as fh:
             fh.write(text + "\n")
         return Path(path)
@@ -119,12 +149,17 @@ class SurveyPlan:
             crs = crs_to_string(c)
             x, y = from_lonlat(c, coords[:, 0], coords[:, 1])
             wp = np.column_stack([x, y])
+        bathy = props.get("bathymetry") if isinstance(props.get("bathymetry"), dict) else {}
         return cls(
             waypoints=wp, crs=crs, planner=props.get("planner", "manual"),
             params=props.get("params") or {}, seed=props.get("seed"),
             budget_m=props.get("budget_m"), vehicle=props.get("vehicle"),
-            bathymetry_sha256=props.get("bathymetry_sha256"), metrics=props.get("metrics") or {},
+            bathymetry_sha256=props.get("bathymetry_sha256") or bathy.get("sha256"),
+            metrics=props.get("metrics") or {},
             created=props.get("created") or "", status=props.get("status", "ok"),
+            bathymetry_path=bathy.get("path"), bathymetry_values=bathy.get("values"),
+            bathymetry_crs=bathy.get("crs"), bathymetry_relative=bathy.get("relative_path"),
+            warnings=list(props.get("warnings") or []),
         )
 
     @classmethod
@@ -137,3 +172,77 @@ class SurveyPlan:
         except ValueError as exc:
             raise InputError(f"{p}: not valid JSON ({exc}); expected a GeoJSON survey plan") from None
         return cls.from_geojson(obj, source=str(p))
+
+
+def is_survey_plan(path) -> bool:
+    """Whether ``path`` is a plan saved by :meth:`SurveyPlan.save` (a GeoJSON whose feature has
+    ``kind: auvmission-survey-plan``), as opposed to any other GeoJSON or mission file."""
+    p = Path(path)
+    if p.suffix.lower() not in (".geojson", ".json") or not p.is_file():
+        return False
+    try:
+        obj = json.loads(p.read_text(encoding="utf-8-sig"))
+    except (OSError, ValueError, UnicodeDecodeError):
+        return False
+    feats = obj.get("features", []) if isinstance(obj, dict) else []
+    if isinstance(obj, dict) and obj.get("type") == "Feature":
+        feats = [obj]
+    return any(isinstance(f, dict) and (f.get("properties") or {}).get("kind")
+               == "auvmission-survey-plan" for f in feats)
+
+
+def plan_bathymetry(plan: SurveyPlan, plan_path, bathy_path=None, values: str = "auto", crs=None,
+                    warn=None):
+    """The bathymetry a saved plan was made on, read as it was read then.
+
+    Without ``bathy_path`` the plan's own record is used: the path relative to the plan file's
+    folder first (a folder moved or copied whole still works), then the absolute path. The file
+    found must have the SHA-256 the plan recorded: a raster that changed, or another one, is an
+    InputError naming the file and the fix, never silently used. ``bathy_path`` overrides the
+    record (``warn`` is called with a sentence when its hash is not the plan's). ``values``
+    ``"auto"`` reads the plan's raster as the plan recorded (elevation or depth); ``crs`` names
+    the CRS of a raster without one (default: the one recorded).
+    """
+    from .bathymetry import Bathymetry
+
+    recorded = plan.bathymetry_sha256
+    if bathy_path is None:
+        path = _find_recorded(plan, plan_path)
+    else:
+        path = Path(bathy_path)
+        if not path.exists():
+            raise InputError(f"--bathy {path}: no such file; check the path")
+    digest = sha256_file(path) if path.is_file() else None
+    same = recorded is not None and digest == recorded
+    if bathy_path is None and not same:
+        raise InputError(
+            f"{path}: its SHA-256 ({(digest or '?')[:12]}...) is not that of the raster "
+            f"{plan_path} was made on ({(recorded or '?')[:12]}...): the file changed or is "
+            "another one; plan again on it, or give the right raster with --bathy")
+    if bathy_path is not None and recorded and not same and warn is not None:
+        warn(f"{path} is not the raster {plan_path} was made on (SHA-256 {digest[:12]}... "
+             f"instead of {recorded[:12]}...); checking the plan against it as asked")
+    if values == "auto" and same and plan.bathymetry_values:
+        values = plan.bathymetry_values
+    if crs is None and same:
+        crs = plan.bathymetry_crs
+    return Bathymetry.open(path, values=values, crs=crs)
+
+
+def _find_recorded(plan: SurveyPlan, plan_path) -> Path:
+    candidates = []
+    if plan.bathymetry_relative and plan_path is not None:
+        candidates.append(Path(plan_path).resolve().parent / plan.bathymetry_relative)
+    if plan.bathymetry_path:
+        candidates.append(Path(plan.bathymetry_path))
+    for c in candidates:
+        if c.is_file():
+            return c
+    if not candidates:
+        raise InputError(
+            f"{plan_path}: the plan does not record its bathymetry (made elsewhere or by an "
+            "older version); give the raster with --bathy BATHY.tif")
+    raise InputError(
+        f"{plan_path}: the bathymetry it was made on is not at {candidates[-1]}"
+        + (f" nor at {candidates[0]}" if len(candidates) > 1 else "")
+        + "; give the raster with --bathy BATHY.tif")

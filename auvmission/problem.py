@@ -16,6 +16,14 @@ from .errors import InputError, PlanningError
 EXPANSION_BUDGET_DIVISOR = 25.0
 EXPANSION_MIN_CELLS = 4.0
 
+#: Resolution. A survey the bathymetry cannot resolve is not a survey of its terrain: on ETOPO5
+#: (8 km cells) a 2500 m plan falls inside two cells. Below MIN_BUDGET_CELLS cells of budget a
+#: plan is refused; below RESOLVED_BUDGET_CELLS cells, or with legs shorter than
+#: MIN_EXPANSION_CELLS cells, it is made with a warning that gives the numbers.
+MIN_BUDGET_CELLS = 2.0
+RESOLVED_BUDGET_CELLS = 20.0
+MIN_EXPANSION_CELLS = 2.0
+
 #: Plain words for the state rejection reasons of :mod:`auvmission.constraints`.
 _REASON_TEXT = {
     "outside_area": "outside the survey area",
@@ -32,6 +40,44 @@ def default_expansion_m(budget_m: float, cell_size_m: float, max_leg_m: float | 
     return float(d)
 
 
+def check_resolution(budget_m: float, cell_size_m: float, expansion_m: float | None = None) -> list:
+    """Warnings (plain sentences with the numbers) when the bathymetry cannot resolve a survey of
+    ``budget_m`` with legs of ``expansion_m``; an InputError when the budget spans fewer than
+    :data:`MIN_BUDGET_CELLS` cells. See the resolution constants above."""
+    cells = budget_m / cell_size_m
+    if cells < MIN_BUDGET_CELLS:
+        raise InputError(
+            f"budget {budget_m:g} m spans only {cells:.2g} cell(s) of {_metres(cell_size_m)} m: "
+            "the bathymetry cannot resolve such a survey; use a finer raster or a budget of at "
+            f"least {_metres(RESOLVED_BUDGET_CELLS * cell_size_m)} m "
+            f"({RESOLVED_BUDGET_CELLS:g} cells)"
+        )
+    out = []
+    if cells < RESOLVED_BUDGET_CELLS:
+        out.append(
+            f"the {budget_m:g} m budget spans only {cells:.1f} cells of {_metres(cell_size_m)} m: "
+            "the plan samples too few cells for its metrics to mean much; a finer raster, or a "
+            f"budget of at least {_metres(RESOLVED_BUDGET_CELLS * cell_size_m)} m, resolves it")
+    if expansion_m is not None and expansion_m < MIN_EXPANSION_CELLS * cell_size_m:
+        out.append(
+            f"the {expansion_m:g} m expansion distance is shorter than {MIN_EXPANSION_CELLS:g} "
+            f"cells ({_metres(MIN_EXPANSION_CELLS * cell_size_m)} m): its legs cannot see the "
+            "terrain change between them; raise --expansion")
+    return out
+
+
+def _metres(v: float) -> str:
+    return f"{v:.0f}" if v >= 100 else f"{v:.3g}"
+
+
+def budgets_served(cell_size_m: float) -> str:
+    """One line for ``info``: the budgets a raster of ``cell_size_m`` cells can serve."""
+    c = float(cell_size_m)
+    return (f"{_metres(RESOLVED_BUDGET_CELLS * c)} m ({RESOLVED_BUDGET_CELLS:g} cells) or more; "
+            f"shorter ones get a warning, under {_metres(MIN_BUDGET_CELLS * c)} m are refused; "
+            f"legs (--expansion) of at least {_metres(MIN_EXPANSION_CELLS * c)} m")
+
+
 @dataclass
 class SurveyProblem:
     bathymetry: object  # Bathymetry
@@ -45,6 +91,8 @@ class SurveyProblem:
     habitat: np.ndarray | None = None  # optional int label raster for M_H
     sample_spacing_m: float | None = None  # feature sampling along legs; default the cell size
     constraints: object = field(default=None, repr=False)
+    #: sentences saying why the bathymetry may not resolve this survey (:func:`check_resolution`)
+    warnings: list = field(default_factory=list, repr=False, compare=False)
 
     def __post_init__(self):
         from .constraints import Constraints
@@ -57,11 +105,13 @@ class SurveyProblem:
             )
         if not np.isfinite(self.budget_m) or self.budget_m <= 0:
             raise InputError(f"budget {self.budget_m} m: must be a positive distance in metres")
+        check_resolution(self.budget_m, b.cell_size)  # refuses a budget of under 2 cells
         if self.expansion_m is None:
             self.expansion_m = default_expansion_m(self.budget_m, b.cell_size,
                                                    getattr(self.vehicle, "max_leg_length_m", None))
         if self.expansion_m <= 0:
             raise InputError("the expansion distance must be positive (metres)")
+        self.warnings = check_resolution(self.budget_m, b.cell_size, self.expansion_m)
         if self.budget_m < self.expansion_m:
             raise InputError(
                 f"budget {self.budget_m:g} m is shorter than one expansion ({self.expansion_m:g} m); "

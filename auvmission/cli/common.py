@@ -30,6 +30,12 @@ def handle_errors(func):
     return wrapper
 
 
+def echo_warnings(warnings) -> None:
+    """Print each warning as one ``warning:`` line on stderr."""
+    for w in warnings or ():
+        click.echo(f"warning: {w}", err=True)
+
+
 def vehicle_option(required: bool = False):
     """``--vehicle``: a shipped profile's name or the path of a user's .toml (default sparus2)."""
     kw = {"required": True} if required else {"default": "sparus2", "show_default": True}

@@ -7,7 +7,8 @@ import sys
 import click
 
 from .common import (
-    area_option, crs_option, handle_errors, overwrite_option, values_option, vehicle_option,
+    area_option, crs_option, echo_warnings, handle_errors, overwrite_option, values_option,
+    vehicle_option,
 )
 
 
@@ -20,7 +21,8 @@ from .common import (
               help="cola2, cola2-v1, mavlink, qgc-plan, csv, geojson or kml. Default: from the "
               "output's extension, else the vehicle's default format.")
 @click.option("--bathy", "bathy_path", default=None, type=click.Path(dir_okay=False),
-              help="Bathymetry raster; required when SOURCE is a plan (.geojson).")
+              help="Bathymetry raster for a plan (.geojson). Default: the raster the plan was "
+              "made on, found from the plan and checked by its SHA-256.")
 @click.option("--vertical-mode", type=click.Choice(["altitude", "depth"]), default=None,
               help="Hold the survey altitude (only where the vehicle software supports it) or "
               "fly computed depths. Default: altitude when the vehicle and the format support "
@@ -50,15 +52,16 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
            raster_crs, overwrite):
     """Write SOURCE as VEHICLE's mission file, after replaying it against the bathymetry.
 
-    SOURCE is a survey plan (.geojson from `auvmission plan`, with --bathy) or, for a one-step
-    export, the bathymetry raster itself (with --budget and --planner). A mission that fails
+    SOURCE is a survey plan (.geojson from `auvmission plan`; its bathymetry is found from the
+    plan, or given with --bathy) or, for a one-step export, the bathymetry raster itself (with
+    --budget and --planner). A mission that fails
     validation is not written (exit code 3, the report printed) unless --force.
     """
-    from ..bathymetry import Bathymetry
     from ..errors import InputError, ValidationFailed
     from ..export import export_plan, is_plan_file
     from ..io import check_output
-    from ..plan import SurveyPlan
+    from ..plan import SurveyPlan, plan_bathymetry
+    from ..problem import check_resolution
     from ..vehicle import load_vehicle
 
     prof = load_vehicle(vehicle)
@@ -67,10 +70,12 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
         check_output(plan_out, overwrite)
     opts = {"crs": csv_crs} if csv_crs else {}
     if is_plan_file(source):
-        if bathy_path is None:
-            raise InputError("exporting a plan needs the bathymetry: add --bathy BATHY.tif")
         plan = SurveyPlan.load(source)
-        bathy = Bathymetry.open(bathy_path, values=values, crs=raster_crs)
+        bathy = plan_bathymetry(plan, source, bathy_path, values=values, crs=raster_crs,
+                                warn=lambda w: echo_warnings([w]))
+        if plan.budget_m:
+            echo_warnings(check_resolution(float(plan.budget_m), bathy.cell_size,
+                                           (plan.params or {}).get("expansion_m")))
     else:
         if budget is None:
             raise InputError(f"{source}: not a plan (.geojson); for a one-step export from "
@@ -79,6 +84,7 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
 
         problem = build_problem(source, prof, budget, features=features, area=area,
                                 values=values, crs=raster_crs, seed=seed)
+        echo_warnings(problem.warnings)
         if iterations is None and time_limit is None:
             iterations = 2000
         _, plan = run_planner(problem, planner, iterations=iterations, time_limit=time_limit,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from ..problem import budgets_served
 from .common import area_option, crs_option, handle_errors, values_option
 
 
@@ -25,6 +26,7 @@ def describe(bathy) -> list[str]:
         _row("crs", f"{crs_text} ({bathy.crs.name})"),
         _row("size", f"{bathy.cols} x {bathy.rows} cells (cols x rows)"),
         _row("resolution", f"{xres:.4f} x {yres:.4f} m"),
+        _row("budgets", budgets_served(bathy.cell_size)),
         _row("bounds", f"x {x0:.2f} .. {x1:.2f}, y {y0:.2f} .. {y1:.2f} m"),
         _row("bounds lon/lat", f"{lon[0]:.5f} .. {lon[1]:.5f} E, {lat[0]:.5f} .. {lat[1]:.5f} N"),
     ]

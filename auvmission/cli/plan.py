@@ -5,7 +5,8 @@ from __future__ import annotations
 import click
 
 from .common import (
-    area_option, crs_option, handle_errors, overwrite_option, values_option, vehicle_option,
+    area_option, crs_option, echo_warnings, handle_errors, overwrite_option, values_option,
+    vehicle_option,
 )
 
 
@@ -80,6 +81,7 @@ def plan(bathy, vehicle, budget, planner, features, start, start_latlon, iterati
     problem = build_problem(bathy, vehicle, budget, features=features, area=area, values=values,
                             crs=raster_crs, start=s, start_latlon=ll, expansion_m=expansion,
                             habitat=habitat, seed=seed)
+    echo_warnings(problem.warnings)
     result, survey = run_planner(problem, planner, iterations=iterations, time_limit=time_limit,
                                  restarts=restarts, seed=seed, params=kw, progress=True)
     survey.save(output, overwrite=overwrite)

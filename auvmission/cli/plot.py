@@ -2,31 +2,17 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
 
-from .common import crs_option, handle_errors, overwrite_option, values_option
+from ..plan import SurveyPlan, is_survey_plan, plan_bathymetry
+from .common import crs_option, echo_warnings, handle_errors, overwrite_option, values_option
 
 #: Rasters with more cells than this are read only around the path (plus a margin).
 FULL_RASTER_MAX_CELLS = 4_000_000
 #: Margin around the path when the raster is read in part (m).
 CROP_MARGIN_M = 1000.0
-
-
-def _is_plan(path: Path) -> bool:
-    if path.suffix.lower() not in (".geojson", ".json"):
-        return False
-    try:
-        obj = json.loads(path.read_text(encoding="utf-8-sig"))
-    except (OSError, ValueError, UnicodeDecodeError):
-        return False
-    feats = obj.get("features", []) if isinstance(obj, dict) else []
-    if isinstance(obj, dict) and obj.get("type") == "Feature":
-        feats = [obj]
-    return any(isinstance(f, dict) and (f.get("properties") or {}).get("kind")
-               == "auvmission-survey-plan" for f in feats)
 
 
 class _LonLat:
@@ -64,8 +50,9 @@ def _read_bathy(path, ll, values, crs):
 
 @click.command("plot")
 @click.argument("plan_or_mission", type=click.Path(dir_okay=False))
-@click.option("--bathy", "bathy_path", required=True, type=click.Path(dir_okay=False),
-              help="Bathymetry raster (GeoTIFF) of the site.")
+@click.option("--bathy", "bathy_path", default=None, type=click.Path(dir_okay=False),
+              help="Bathymetry raster (GeoTIFF) of the site. Default for a plan: the raster it "
+              "was made on (found and checked by its SHA-256).")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
               help="Figure to write (.png).")
 @click.option("--kind", type=click.Choice(["map", "profile", "feature-distance"]), default="map",
@@ -108,9 +95,7 @@ def plot(plan_or_mission, bathy_path, output, kind, background, vehicle, fmt, fe
     if not src.exists():
         raise InputError(f"{src}: no such plan or mission file")
     plan = mission = None
-    if fmt is None and _is_plan(src):
-        from ..plan import SurveyPlan
-
+    if fmt is None and is_survey_plan(src):
         plan = SurveyPlan.load(src)
         ll = plan.lonlat()
         name = src.stem
@@ -122,12 +107,19 @@ def plot(plan_or_mission, bathy_path, output, kind, background, vehicle, fmt, fe
         file_vehicle = mission.vehicle
     if len(ll) == 0:
         raise InputError(f"{src}: has no waypoints to draw")
-    bathy = _read_bathy(bathy_path, ll, values, raster_crs)
+    if plan is not None:
+        bathy = plan_bathymetry(plan, src, bathy_path, values=values, crs=raster_crs,
+                                warn=lambda w: echo_warnings([w]))
+    elif bathy_path is None:
+        raise InputError(f"{src}: drawing a mission file needs the bathymetry: add --bathy "
+                         "BATHY.tif")
+    else:
+        bathy = _read_bathy(bathy_path, ll, values, raster_crs)
     x, y = from_lonlat(bathy.crs, ll[:, 0], ll[:, 1])
     xy = np.column_stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float)])
     x0, y0, x1, y1 = bathy.bounds
     if not ((xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)).any():
-        raise InputError(f"{src}: no waypoint lies on the bathymetry {bathy_path}; give the "
+        raise InputError(f"{src}: no waypoint lies on the bathymetry {bathy.source}; give the "
                          "raster of this site")
 
     if kind == "profile":

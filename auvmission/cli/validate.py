@@ -6,13 +6,17 @@ import sys
 
 import click
 
-from .common import crs_option, handle_errors, overwrite_option, values_option, vehicle_option
+from .common import (
+    crs_option, echo_warnings, handle_errors, overwrite_option, values_option, vehicle_option,
+)
 
 
 @click.command("validate")
 @click.argument("mission_file", type=click.Path(dir_okay=False))
-@click.option("--bathy", "bathy_path", required=True, type=click.Path(dir_okay=False),
-              help="Bathymetry raster (GeoTIFF) of the dive site.")
+@click.option("--bathy", "bathy_path", default=None, type=click.Path(dir_okay=False),
+              help="Bathymetry raster (GeoTIFF) of the dive site; required for a mission file. "
+              "Default for a plan (.geojson from `auvmission plan`): the raster it was made on, "
+              "found from the plan and checked by its SHA-256.")
 @vehicle_option(required=True)
 @click.option("--format", "fmt", default=None,
               help="Mission format when the extension does not tell (cola2, cola2-v1, mavlink, "
@@ -27,24 +31,38 @@ from .common import crs_option, handle_errors, overwrite_option, values_option, 
 @handle_errors
 def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, values, raster_crs,
              overwrite):
-    """Replay MISSION_FILE against the bathymetry and the vehicle before a dive.
+    """Replay MISSION_FILE (any mission file, or a plan from `auvmission plan`, turned into the
+    vehicle's mission as `export` would) against the bathymetry and the vehicle before a dive.
 
     Checks seafloor clearance (minimum safe altitude, grounding), rated and operating depths,
     climb and dive inclines, turns, leg lengths, endurance and the rules the vehicle's own
     software enforces. Exit code 0: pass (warnings allowed); 1: fail; 2: unusable input.
     """
     from .. import formats
+    from ..errors import InputError
     from ..io import atomic_write, check_output
-    from ..validate import bathymetry_for_mission, validate_file
+    from ..mission import Mission
+    from ..plan import SurveyPlan, is_survey_plan, plan_bathymetry
+    from ..validate import bathymetry_for_mission, validate, validate_file
     from ..vehicle import load_vehicle
 
     for out in (json_path, profile_path):
         if out:
             check_output(out, overwrite)
     prof = load_vehicle(vehicle)
-    mission = formats.read(mission_file, fmt=fmt)
-    bathy = bathymetry_for_mission(mission, bathy_path, values=values, crs=raster_crs)
-    report = validate_file(mission_file, bathy, prof, fmt=fmt, mission=mission)
+    if fmt is None and is_survey_plan(mission_file):
+        plan = SurveyPlan.load(mission_file)
+        bathy = plan_bathymetry(plan, mission_file, bathy_path, values=values, crs=raster_crs,
+                                warn=lambda w: echo_warnings([w]))
+        mission = Mission.from_plan(plan, prof, bathy)
+        report = validate(mission, bathy, prof, source=str(mission_file))
+    else:
+        if bathy_path is None:
+            raise InputError(f"{mission_file}: validating a mission file needs the bathymetry of "
+                             "the dive site: add --bathy BATHY.tif")
+        mission = formats.read(mission_file, fmt=fmt)
+        bathy = bathymetry_for_mission(mission, bathy_path, values=values, crs=raster_crs)
+        report = validate_file(mission_file, bathy, prof, fmt=fmt, mission=mission)
     click.echo(report.to_text())
     if json_path:
         with atomic_write(json_path, overwrite) as fh:

@@ -6,26 +6,11 @@ import json
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 from matplotlib.image import imread
 
-from auvmission.cli.main import cli
 from auvmission.plan import SurveyPlan
 from auvmission.synthetic import make_site
-
-
-def run(*args):
-    return CliRunner().invoke(cli, [str(a) for a in args])
-
-
-def assert_clean_error(res, *fragments):
-    """Exit code 2, one line on stderr starting with 'error:', no traceback."""
-    assert res.exit_code == 2, res.output
-    err = res.stderr.strip()
-    assert err.startswith("error: ") and len(err.splitlines()) == 1, err
-    assert "Traceback" not in res.output
-    for f in fragments:
-        assert f in err, err
+from cli_helpers import assert_clean_error, run
 
 
 @pytest.fixture(scope="module")

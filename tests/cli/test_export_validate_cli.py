@@ -384,9 +384,12 @@ def test_export_refusals_name_the_reason(bathy, plan_file, crop, tmp_path, make,
     assert files_in(tmp_path) == before
 
 
-def test_export_of_a_plan_needs_the_bathymetry(plan_file, tmp_path):
-    res = run("export", plan_file, "--vehicle", "sparus2", "-o", tmp_path / "d.xml")
+def test_export_of_a_plan_that_records_no_bathymetry_needs_bathy(bathy, tmp_path):
+    # a plan drawn elsewhere records no raster: the export asks for one
+    plan = hand_plan(bathy, [(60, 60), (340, 80)], tmp_path / "p.geojson")
+    res = run("export", plan, "--vehicle", "sparus2", "-o", tmp_path / "d.xml")
     assert_refused(res, 2, "--bathy")
+    assert not (tmp_path / "d.xml").exists()
 
 
 # ----------------------------------------------------------------------------- validate

@@ -10,32 +10,16 @@ import numpy as np
 import pytest
 import rasterio
 from affine import Affine
-from click.testing import CliRunner
 from rasterio.warp import Resampling, calculate_default_transform, reproject
 
 from auvmission.bathymetry import Bathymetry
-from auvmission.cli.main import cli
 from auvmission.features.geometric import NAMES, geometric_features
 from auvmission.features.raster import FeatureRaster
+from cli_helpers import assert_clean_error, run
 
 ROOT = Path(__file__).resolve().parents[2]
 CROP = ROOT / "tests" / "data" / "duxbury_hull_5m_200x200.tif"
 T = Affine(5.0, 0, 358000.0, 0, -5.0, 4680000.0)
-
-
-def run(*args):
-    return CliRunner().invoke(cli, [str(a) for a in args])
-
-
-def assert_clean_error(res, *fragments):
-    """Exit code 2, one line on stderr starting with 'error:', no traceback."""
-    assert res.exit_code == 2, res.output
-    err = res.stderr.strip()
-    assert err.startswith("error: ") and len(err.splitlines()) == 1, err
-    assert "Traceback" not in res.output
-    assert res.exception is None or isinstance(res.exception, SystemExit)
-    for f in fragments:
-        assert f in err, err
 
 
 def _write(path, arr, transform=T, crs="EPSG:32619", nodata=None):

@@ -46,7 +46,8 @@ def test_plan_writes_geojson_and_prints_summary(site_files, tmp_path):
 
 
 @pytest.mark.parametrize("extra, needle", [
-    (["--budget", "5"], "shorter than one expansion"),
+    (["--budget", "5"], "cannot resolve"),
+    (["--budget", "40", "--expansion", "60"], "shorter than one expansion"),
     (["--budget", "400", "--start", "1,2"], "outside the raster"),
     (["--budget", "400", "--start", "abc"], "two numbers"),
     (["--budget", "400", "--planner", "nope"], "choose one of"),
