@@ -302,6 +302,20 @@ class FeatureSpace:
         self.clusters_note_ = "; ".join(parts) + (" (min_cluster_fraction sets the limit)"
                                                   if parts else "")
 
+    def centres_for(self, k: int, seed: int) -> np.ndarray:
+        """Whitened centres (k, d) of another k-means (``k`` centres, ``seed``) on this space's
+        pool, for M_K at another K; the fitted ``centres_w_`` when ``k`` is the space's own."""
+        from sklearn.cluster import KMeans
+
+        if not hasattr(self, "pool_w_"):
+            raise FeatureError("this FeatureSpace is not fitted yet; call fit(features) first")
+        if int(k) == len(self.centres_w_):
+            return self.centres_w_
+        k = self._distinct(int(k), "k-means centres")
+        with _one_thread():
+            km = KMeans(n_clusters=k, n_init=KMEANS_N_INIT, random_state=int(seed)).fit(self.pool_w_)
+        return np.asarray(km.cluster_centers_, dtype=np.float64)
+
     # ------------------------------------------------------------------ using the space
     def _check(self, z):
         if not hasattr(self, "whitener_"):

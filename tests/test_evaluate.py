@@ -42,9 +42,19 @@ def saved(result, tmp_path_factory):
     return folder, written
 
 
-def parse_table(md: str) -> dict:
-    """The first Markdown table: {row label: {column: (mean, std, bold) | None}}."""
-    lines = [ln for ln in md.splitlines() if ln.startswith("|")]
+def parse_table(md: str, after: str | None = "## In-sample") -> dict:
+    """The first Markdown table after the line starting with ``after`` (None: the first of the
+    text): {row label: {column: (mean, std, bold) | None}}."""
+    text = md
+    if after is not None:
+        text = md[md.index(after):]
+    block = []
+    for ln in text.splitlines():
+        if ln.startswith("|"):
+            block.append(ln)
+        elif block:
+            break
+    lines = block
     header = [c.strip() for c in lines[0].strip("|").split("|")]
     cols = header[1:]
     out = {}
@@ -98,7 +108,7 @@ def test_markdown_numbers_equal_the_json(saved):
     folder, _ = saved
     d = json.loads((folder / "results.json").read_text())
     table = parse_table((folder / "results.md").read_text())
-    assert set(table) == {"M_PD", "M_K", "M_C", "D (m)", "M_H"}
+    assert set(table) == {"M_PD", "M_K", "M_C", "D (m)", "M_H", "M_K / L_B"}
     for key, (label, better, dec) in ev.TABLE_ROWS.items():
         row = table[label]
         assert list(row) == PLANNERS + ["L_B"]
@@ -127,8 +137,10 @@ def test_no_habitat_no_m_h_row(problem):
 
     prob = dataclasses.replace(problem, habitat=None, constraints=problem.constraints)
     res = ev.evaluate(prob, ["mcts"], runs=1, iterations=10, restarts=1, n_transects=3,
-                      jobs=1, progress=False)
-    table = parse_table(res.to_markdown())
+                      jobs=1, progress=False, held_out=False)
+    md = res.to_markdown()
+    assert "Held-out" not in md  # not computed, not shown
+    table = parse_table(md, after=None)
     assert "M_H" not in table and "M_K" in table
 
 
@@ -147,7 +159,7 @@ def test_failing_run_is_reported_and_the_rest_go_on(problem, monkeypatch):
 
     monkeypatch.setitem(base.PLANNERS, "flaky", Flaky)
     res = ev.evaluate(problem, ["flaky", "mcts"], runs=2, iterations=15, restarts=1,
-                      n_transects=3, seed=5, jobs=1, progress=False)
+                      n_transects=3, seed=5, jobs=1, progress=False, held_out=False)
     assert len(res.runs) == 4
     fails = res.failures
     assert len(fails) == 1
@@ -166,13 +178,16 @@ def test_failing_run_is_reported_and_the_rest_go_on(problem, monkeypatch):
 
 def test_baseline_that_does_not_fit_is_reported(problem):
     # No straight 1000 m line fits a 500 m x 500 m site: L_B is n/a, the planners still run.
-    long = ev._with_budget(problem, 1000.0)
+    long = ev.with_budget(problem, 1000.0)
     res = ev.evaluate(long, ["mcts"], runs=1, iterations=10, restarts=1, n_transects=3,
                       jobs=1, progress=False)
-    assert res.runs[0]["ok"]
+    assert res.runs[0].ok
     assert any(f["planner"] == "L_B" for f in res.failures)
     table = parse_table(res.to_markdown())
     assert table["M_K"]["L_B"] is None and table["M_K"]["mcts"] is not None
+    held = parse_table(res.to_markdown(), after="## Held-out")
+    assert held["M_K (held-out)"]["mcts"] is not None
+    assert held["M_K / L_B (held-out)"]["mcts"] is None  # no transect to divide by
 
 
 def test_parallel_runs_match_sequential(problem):
@@ -180,7 +195,8 @@ def test_parallel_runs_match_sequential(problem):
     seq = ev.evaluate(problem, ["mcts"], jobs=1, **kw)
     par = ev.evaluate(problem, ["mcts"], jobs=2, **kw)
     assert par.machine["jobs"] == 2
-    assert [r["metrics"]["m_k"] for r in par.runs] == [r["metrics"]["m_k"] for r in seq.runs]
+    assert [r.metrics["m_k"] for r in par.runs] == [r.metrics["m_k"] for r in seq.runs]
+    assert [r.held_out for r in par.runs] == [r.held_out for r in seq.runs]
     assert par.summary()["L_B"] == seq.summary()["L_B"]
 
 
@@ -214,6 +230,8 @@ def test_bad_arguments(problem, kw, fragment):
 def test_budget_sweep(problem, tmp_path):
     sweep = ev.budget_sweep(problem, ["mcts"], budgets=[400, 200, 1000], runs=1, iterations=10,
                             restarts=1, n_transects=3, jobs=1, progress=False)
+    # one set of held-out fits for every budget
+    assert len({json.dumps(r.settings["held_out"]) for r in sweep.results.values()}) == 1
     assert sweep.budgets == [200.0, 400.0, 1000.0]
     st = sweep.stats()
     assert all(v is not None for v in st["mcts"]["m_k"])
@@ -225,12 +243,42 @@ def test_budget_sweep(problem, tmp_path):
     assert (tmp_path / "sweep" / "budget_200m" / "results.md").exists()
     md = (tmp_path / "sweep" / "sweep.md").read_text()
     d = json.loads((tmp_path / "sweep" / "sweep.json").read_text())
-    mk = d["summary"]["400"]["mcts"]["m_k"]
-    assert f"| 400 | **{mk['mean']:.3f} ± {mk['std']:.3f}** |" in md or \
-        f"| 400 | {mk['mean']:.3f} ± {mk['std']:.3f} |" in md
+    for mk in (d["summary"]["400"]["mcts"]["m_k"], d["summary"]["400"]["mcts"]["held_out"]["m_k"]):
+        assert f"| 400 | **{mk['mean']:.3f} ± {mk['std']:.3f}** |" in md or \
+            f"| 400 | {mk['mean']:.3f} ± {mk['std']:.3f} |" in md
     assert imread(tmp_path / "sweep" / "budget_sweep.png").shape[1] > 500
 
 
 def test_budget_sweep_rejects_bad_budgets(problem):
     with pytest.raises(InputError):
         ev.budget_sweep(problem, ["mcts"], budgets=[0, 100])
+
+
+def test_held_out_summary_equals_a_hand_computation(saved):
+    folder, _ = saved
+    d = json.loads((folder / "results.json").read_text())
+    h = d["settings"]["held_out"]
+    assert h["n_fits"] == 5 and h["n_centres"] == 10 and h["k_sweep"] == [5, 10, 20]
+    assert d["problem"]["space_seed"] not in h["seeds"]
+    tr = d["baseline"]["transects"]
+    lb = np.mean([t["held_out"]["m_k"] for t in tr], axis=0)  # per fit
+    for name in PLANNERS:
+        runs = [r for r in d["runs"] if r["planner"] == name]
+        assert all(len(r["held_out"]["m_k"]) == 5 for r in runs)
+        per_run = [np.mean(r["held_out"]["m_k"]) for r in runs]
+        s = d["summary"][name]["held_out"]
+        assert s["m_k"]["mean"] == pytest.approx(np.mean(per_run))
+        ratio = np.mean([r["held_out"]["m_k"] for r in runs], axis=0) / lb
+        assert s["m_k_ratio"]["mean"] == pytest.approx(np.mean(ratio))
+        assert s["m_k_ratio"]["std"] == pytest.approx(np.std(ratio, ddof=1))
+        k5 = np.mean([r["held_out"]["m_k_by_k"]["5"] for r in runs], axis=0) / np.mean(
+            [t["held_out"]["m_k_by_k"]["5"] for t in tr], axis=0)
+        assert s["m_k_ratio_by_k"]["5"]["mean"] == pytest.approx(np.mean(k5))
+    held = parse_table((folder / "results.md").read_text(), after="## Held-out")
+    assert set(held) == {"M_K (held-out)", "M_C (held-out)", "M_K / L_B (held-out)"}
+    for key, (label, _, dec) in ev.HELD_OUT_ROWS.items():
+        for col, cell in held[label].items():
+            st = d["summary"][col]["held_out"][key]
+            assert cell[0] == pytest.approx(round(st["mean"], dec), abs=10 ** -dec / 2)
+    sweep = parse_table((folder / "results.md").read_text(), after="Held-out M_K / L_B at every K")
+    assert set(sweep) == {"5", "10", "20"} and list(sweep["5"]) == PLANNERS

@@ -5,7 +5,8 @@ from __future__ import annotations
 import click
 
 from .common import (
-    area_option, crs_option, handle_errors, overwrite_option, values_option, vehicle_option,
+    area_option, crs_option, echo_warnings, handle_errors, overwrite_option, values_option,
+    vehicle_option,
 )
 
 
@@ -28,16 +29,16 @@ def _planner_params(items, planners) -> dict:
     return out
 
 
-def _budgets(text):
+def _numbers(text, flag, kind=float, example="1000,2500,5000,10000"):
     from ..errors import InputError
 
     try:
-        vals = [float(t) for t in str(text).replace(" ", "").split(",") if t]
+        vals = [kind(t) for t in str(text).replace(" ", "").split(",") if t]
     except ValueError:
         vals = []
     if not vals or any(not v > 0 for v in vals):
-        raise InputError(f"--budgets {text!r}: give positive distances in metres separated by "
-                         "commas, e.g. 1000,2500,5000,10000")
+        raise InputError(f"{flag} {text!r}: give positive numbers separated by commas, "
+                         f"e.g. {example}")
     return vals
 
 
@@ -58,8 +59,8 @@ def _budgets(text):
 @click.option("--habitat", default=None, type=click.Path(dir_okay=False),
               help="Habitat label GeoTIFF: adds M_H (habitat classes visited) to the table.")
 @click.option("--iterations", type=int, default=None,
-              help="Iterations per start. Default 10000 (templates: 1000 candidates) unless "
-              "--time-limit is given.")
+              help="Iterations per start. Default: each planner's own (10000; templates 1000 "
+              "candidates) unless --time-limit is given.")
 @click.option("--time-limit", type=float, default=None,
               help="Seconds of planning per run, shared by its restarts.")
 @click.option("--restarts", type=int, default=3, show_default=True,
@@ -74,6 +75,12 @@ def _budgets(text):
               help="Planner parameter, repeatable (e.g. --param rrt.k_nearest=30).")
 @click.option("-o", "--output", required=True, type=click.Path(file_okay=False),
               help="Folder for results.json, results.md and the figures (created if missing).")
+@click.option("--eval-centres", type=int, default=10, show_default=True,
+              help="K, the k-means centres of the held-out M_K.")
+@click.option("--eval-fits", type=int, default=5, show_default=True,
+              help="Independent held-out feature-space fits every path is scored on (at least 5).")
+@click.option("--k-sweep", default="5,10,20", show_default=True, metavar="K1,K2,...",
+              help="Other Ks at which the held-out M_K / L_B is also reported.")
 @click.option("--no-figures", is_flag=True, default=False, help="Write only the JSON and Markdown.")
 @area_option
 @values_option
@@ -81,15 +88,19 @@ def _budgets(text):
 @overwrite_option
 @handle_errors
 def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat, iterations,
-             time_limit, restarts, transects, jobs, seed, params, output, no_figures, area,
-             values, raster_crs, overwrite):
+             time_limit, restarts, transects, jobs, seed, params, eval_centres, eval_fits, k_sweep,
+             output, no_figures, area, values, raster_crs, overwrite):
     """Run every planner --runs times over BATHY and compare them with the mean of --transects
-    random transects (L_B): writes results.json, results.md (mean +- std of M_PD, M_K, M_C, D
-    and M_H, best in bold, as the paper's Tables 1 and 2) and the figures into -o FOLDER, and
-    prints the table."""
-    from ..errors import InputError
-    from ..evaluate import ProblemSpec, budget_sweep, check_results_folder
+    random transects (L_B): writes results.json, results.md and the figures into -o FOLDER, and
+    prints the tables.
+
+    Two tables: held-out (every path scored on --eval-fits feature-space fits the planners never
+    saw: M_K, M_C and M_K / L_B, with a K sweep) and in-sample (the planners' own feature space:
+    M_PD, M_K, M_C, D and M_H, as the paper's Tables 1 and 2). Quote the held-out numbers."""
+    from ..errors import AuvMissionError, InputError
+    from ..evaluate import ProblemSpec, budget_sweep, check_results_folder, with_budget
     from ..evaluate import evaluate as run_evaluation
+    from ..heldout import HeldOutFits
 
     names = [p.strip() for p in planners.split(",") if p.strip()]
     if not names:
@@ -97,18 +108,29 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
     sweep = budgets is not None
     if not sweep and budget is None:
         raise InputError("give --budget METRES (or --budgets B1,B2,... for the budget study)")
-    blist = _budgets(budgets) if sweep else None
+    blist = _numbers(budgets, "--budgets") if sweep else None
     kw = dict(runs=runs, iterations=iterations, time_limit=time_limit, restarts=restarts,
               n_transects=transects, seed=seed, jobs=jobs, progress=True,
-              params=_planner_params(params, names))
+              params=_planner_params(params, names), n_fits=eval_fits, eval_centres=eval_centres,
+              k_sweep=_numbers(k_sweep, "--k-sweep", int, "5,10,20"))
+    HeldOutFits(n_fits=eval_fits, n_centres=eval_centres, k_sweep=tuple(kw["k_sweep"]))  # checks
     check_results_folder(output, overwrite, sweep=sweep)
     spec = ProblemSpec(bathy=bathy, vehicle=vehicle, budget_m=budget or max(blist or [1.0]),
                        features=features, habitat=habitat, area=area, values=values,
                        crs=raster_crs, seed=seed)
+    problem = spec.build()  # at the largest budget of a sweep
     if sweep:
-        result = budget_sweep(spec, names, budgets=blist, **kw)
+        warnings = []
+        for b in blist:
+            try:
+                warnings += [f"at {b:g} m: {w}" for w in with_budget(problem, b).warnings]
+            except AuvMissionError:
+                pass  # the sweep records why this budget cannot be evaluated
+        echo_warnings(warnings)
+        result = budget_sweep(problem, names, budgets=blist, **kw)
     else:
-        result = run_evaluation(spec, names, **kw)
+        echo_warnings(problem.warnings)
+        result = run_evaluation(problem, names, **kw)
     written = result.save(output, overwrite=overwrite, figures=not no_figures)
     click.echo(result.to_markdown())
     click.echo(f"{len(written)} file(s) written to {output}")

@@ -43,6 +43,7 @@ def test_evaluate_end_to_end(site, tmp_path):
               "--no-figures", "-o", out)
     assert res.exit_code == 0, res.output
     assert "| M_K |" in res.stdout and "| M_H |" in res.stdout and "L_B" in res.stdout
+    assert "## Held-out feature spaces" in res.stdout and "| M_K (held-out) |" in res.stdout
     d = json.loads((out / "results.json").read_text())
     assert d["settings"]["params"]["mcts"] == {"n_rollouts": 2}
     assert len(d["runs"]) == 4 and all(r["ok"] for r in d["runs"])
@@ -75,6 +76,9 @@ def test_evaluate_budget_sweep(site, tmp_path):
     (["--runs", "0"], "--runs"),
     (["--vehicle", "submarine9000"], "submarine9000"),
     (["--features", "missing.tif"], "missing.tif"),
+    (["--eval-fits", "4"], "at least 5 fits"),
+    (["--k-sweep", "5,x"], "--k-sweep"),
+    (["--eval-centres", "0"], "--eval-centres"),
 ])
 def test_evaluate_bad_input(site, tmp_path, args, fragment):
     _, bathy, _ = site
