@@ -228,13 +228,16 @@ def run_planner(problem, name: str, iterations=None, time_limit=None, restarts: 
     """Run planner ``name`` with ``restarts`` restarts; returns ``(PlanResult, SurveyPlan)``.
 
     ``progress``: None/False (quiet), True (a tqdm bar over the restarts on stderr) or a callable
-    ``progress(done, total)``.
+    ``progress(done, total)``. Neither ``iterations`` nor ``time_limit``: the planner's own
+    default iterations.
     """
     from .geo import crs_to_string
     from .plan import SurveyPlan
-    from .planners import Termination, get_planner, plan_multistart
+    from .planners import Termination, default_iterations, get_planner, plan_multistart
 
     params = dict(params or {})
+    if iterations is None and time_limit is None:
+        iterations = default_iterations(name)
     planner = get_planner(name, **params)
     stop = Termination(max_iterations=iterations, time_limit_s=time_limit)
     bar = None

@@ -32,7 +32,8 @@ from .common import (
 @click.option("--force", is_flag=True, help="Write the mission even if validation fails.")
 @click.option("--budget", type=float, default=None, help="One-step export: distance budget (m).")
 @click.option("--planner", default="rrt", show_default=True, help="One-step export: planner.")
-@click.option("--iterations", type=int, default=None, help="One-step export: iterations per start.")
+@click.option("--iterations", type=int, default=None, help="One-step export: iterations per start "
+              "(default: the planner's own, 10000; templates 1000).")
 @click.option("--time-limit", type=float, default=None, help="One-step export: seconds of planning.")
 @click.option("--restarts", type=int, default=3, show_default=True,
               help="One-step export: independent starts; the best by M_K is kept.")
@@ -85,8 +86,6 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
         problem = build_problem(source, prof, budget, features=features, area=area,
                                 values=values, crs=raster_crs, seed=seed)
         echo_warnings(problem.warnings)
-        if iterations is None and time_limit is None:
-            iterations = 2000
         _, plan = run_planner(problem, planner, iterations=iterations, time_limit=time_limit,
                               restarts=restarts, seed=seed, params={}, progress=True)
         bathy = problem.bathymetry

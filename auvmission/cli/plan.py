@@ -38,8 +38,8 @@ def _pair(text, what):
 @click.option("--start-latlon", default=None, metavar="LAT,LON",
               help="Start in WGS 84 degrees (instead of --start).")
 @click.option("--iterations", type=int, default=None,
-              help="Iterations per start (templates: candidates). Default 10000 unless "
-              "--time-limit is given.")
+              help="Iterations per start (templates: candidates). Default: the planner's own "
+              "(10000; templates 1000) unless --time-limit is given.")
 @click.option("--time-limit", type=float, default=None,
               help="Seconds of planning in all, shared by the restarts (anytime).")
 @click.option("--restarts", type=int, default=3, show_default=True,
@@ -62,7 +62,11 @@ def _pair(text, what):
 def plan(bathy, vehicle, budget, planner, features, start, start_latlon, iterations, time_limit,
          restarts, expansion, seed, habitat, params, output, area, values, raster_crs, overwrite):
     """Plan a survey over BATHY that explores its feature space within --budget metres, flyable
-    by --vehicle, and save it as GeoJSON (-o plan.geojson)."""
+    by --vehicle, and save it as GeoJSON (-o plan.geojson).
+
+    The summary gives M_K and M_C twice: held-out (on 5 feature-space fits the planner never
+    saw: the numbers to quote) and in-sample (on the centres and mixture it optimised against)."""
+    from ..heldout import held_out_fits, summarise
     from ..io import check_output
     from ..pipeline import build_problem, parse_params, run_planner
     from ..planners import planner_names
@@ -76,23 +80,28 @@ def plan(bathy, vehicle, budget, planner, features, start, start_latlon, iterati
         raise InputError(f"--planner {planner!r}: choose one of {', '.join(names)}")
     s = _pair(start, "--start") if start is not None else None
     ll = _pair(start_latlon, "--start-latlon") if start_latlon is not None else None
-    if iterations is None and time_limit is None:
-        iterations = 1000 if planner == "templates" else 10_000
     problem = build_problem(bathy, vehicle, budget, features=features, area=area, values=values,
                             crs=raster_crs, start=s, start_latlon=ll, expansion_m=expansion,
                             habitat=habitat, seed=seed)
     echo_warnings(problem.warnings)
     result, survey = run_planner(problem, planner, iterations=iterations, time_limit=time_limit,
                                  restarts=restarts, seed=seed, params=kw, progress=True)
+    fits = held_out_fits(problem, seed=seed)
+    held = summarise(fits.score(result.path, problem.features, problem.sample_spacing_m))
+    survey.metrics["held_out"] = {**held, "n_fits": fits.n_fits, "n_centres": fits.n_centres,
+                                  "seeds": fits.seeds_}
     survey.save(output, overwrite=overwrite)
     m = result.metrics
+    n = fits.n_fits
     rows = [
         ("planner", planner),
         ("status", result.status),
         ("length", f"{result.length_m:.0f} m of {budget:g} m"),
         ("M_PD", f"{m['m_pd']:.3f}  (diversity, higher is better)"),
-        ("M_K", f"{m['m_k']:.3f}  (feature-space coverage, lower is better)"),
-        ("M_C", f"{m['m_c']:.2f}  (clusters visited)"),
+        ("M_K", f"{held['m_k']:.3f} ± {held['m_k_std']:.3f} held-out over {n} fits; "
+                f"{m['m_k']:.3f} in-sample  (feature-space coverage, lower is better)"),
+        ("M_C", f"{held['m_c']:.2f} ± {held['m_c_std']:.2f} held-out; {m['m_c']:.2f} in-sample"
+                "  (clusters visited)"),
     ]
     if m.get("m_h") is not None:
         rows.append(("M_H", f"{m['m_h']:.2f}  (habitat classes visited)"))

@@ -4,7 +4,10 @@
 :class:`PlanResult`; :func:`plan_multistart` keeps the best of several restarts by M_K.
 """
 
-from .base import PlanResult, Planner, Termination, get_planner, plan_multistart, planner_names
+from .base import (
+    PlanResult, Planner, Termination, default_iterations, get_planner, plan_multistart,
+    planner_names,
+)
 
-__all__ = ["PlanResult", "Planner", "Termination", "get_planner", "plan_multistart",
-           "planner_names"]
+__all__ = ["PlanResult", "Planner", "Termination", "default_iterations", "get_planner",
+           "plan_multistart", "planner_names"]

@@ -36,6 +36,15 @@ def planner_names() -> list:
     return sorted(PLANNERS)
 
 
+def default_iterations(name: str) -> int:
+    """The iterations per start a planner runs when neither iterations nor a time limit is
+    given (each planner declares its own: the paper's 10 000, 1000 candidate templates)."""
+    _load_builtin()
+    if name not in PLANNERS:
+        raise InputError(f"unknown planner {name!r}; choose one of {', '.join(sorted(PLANNERS))}")
+    return int(PLANNERS[name].default_iterations)
+
+
 def _load_builtin():
     # Importing the modules registers their planners.
     import importlib
@@ -113,6 +122,8 @@ class Planner:
     name = "base"
     #: parameter name -> (default, help) for ``--help`` and the README
     parameters: dict = {}
+    #: iterations per start when the caller gives neither iterations nor a time limit
+    default_iterations: int = 10_000
 
     def __init__(self, **params):
         unknown = set(params) - set(self.parameters)

@@ -252,6 +252,7 @@ def _sample_points(corner_list, spacing):
 @register
 class TemplatePlacement(Planner):
     name = "templates"
+    default_iterations = 1000  # candidate placements, as the paper's 1000 candidate surveys
     parameters = {
         "n_candidates": (1000, "random template placements scored (an iteration limit caps them)"),
         "shapes": ("broad_grid,lawnmower", "templates drawn from: broad_grid, lawnmower"),

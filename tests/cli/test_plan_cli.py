@@ -31,6 +31,7 @@ def test_plan_writes_geojson_and_prints_summary(site_files, tmp_path):
     assert res.exit_code == 0, res.output
     for key in ("length", "M_PD", "M_K", "M_C", "M_H", "waypoints", "time"):
         assert key in res.output
+    assert "held-out over 5 fits" in res.output and "in-sample" in res.output
     obj = json.loads(out.read_text())
     geom = obj["features"][0]["geometry"]
     assert geom["type"] == "LineString" and len(geom["coordinates"]) >= 2
@@ -38,6 +39,7 @@ def test_plan_writes_geojson_and_prints_summary(site_files, tmp_path):
     assert props["planner"] == "rrt" and props["seed"] == 3 and props["budget_m"] == 400
     assert props["vehicle"] == "bluerov2" and len(props["bathymetry_sha256"]) == 64
     assert props["params"]["k_nearest"] == 20 and "m_k" in props["metrics"]
+    assert props["metrics"]["held_out"]["n_fits"] == 5
     plan = SurveyPlan.load(out)
     assert plan.length_m <= 400 + 1e-2  # the file keeps coordinates to 0.1 mm
     # an existing output is kept without --overwrite
