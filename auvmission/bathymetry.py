@@ -25,8 +25,16 @@ import numpy as np
 from affine import Affine
 
 from .errors import BathymetryError, InputError
-from .geo import crs_to_string, from_lonlat, parse_crs, to_lonlat, transform_xy, utm_crs_for_lonlat
+from .geo import (
+    crs_to_string,
+    from_lonlat,
+    parse_crs,
+    to_lonlat,
+    transform_xy,
+    utm_crs_for_lonlat,
+)
 from .io import atomic_path, sha256_file
+from .legs import n_steps
 
 MIN_SIZE = 3  # a 3 x 3 window is the smallest thing any feature needs
 
@@ -266,36 +274,62 @@ class Bathymetry:
         c = np.where(out, -1, c)
         return r, c
 
-    def depth_at(self, x, y):
-        """Bilinear depth between cell centres; NaN outside or next to an invalid cell."""
-        row, col = self.xy_to_rc(x, y)
-        row = np.atleast_1d(row)
-        col = np.atleast_1d(col)
-        scalar = np.ndim(x) == 0 and np.ndim(y) == 0
+    def _filled(self):
+        """(depth with invalid cells as 0, flat; invalid mask, flat), cached per depth array."""
+        cache = self.__dict__.get("_lookup_cache")
+        if cache is None or cache[0] is not self.depth:
+            bad = ~np.isfinite(self.depth)
+            cache = (self.depth, np.where(bad, 0.0, self.depth).ravel(), bad.ravel())
+            self.__dict__["_lookup_cache"] = cache
+        return cache[1], cache[2]
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state.pop("_lookup_cache", None)  # rebuilt on demand; not worth pickling
+        return state
+
+    def lookup(self, x, y):
+        """Bilinear depth at points and the (row, col) of the cell containing each, in one pass:
+        ``(depth, row, col)`` as :meth:`depth_at` and :meth:`cell_index` give them (1-d arrays;
+        a row and column of -1 off the raster)."""
+        t = self.transform
         nr, nc = self.rows, self.cols
+        col = np.ravel((np.asarray(x, dtype=float) - t.c) / t.a - 0.5)
+        row = np.ravel((np.asarray(y, dtype=float) - t.f) / t.e - 0.5)
+        # the containing cell (centres at integers)
+        r_cell = np.floor(row + 0.5)
+        c_cell = np.floor(col + 0.5)
+        off = ~((r_cell >= 0) & (r_cell < nr) & (c_cell >= 0) & (c_cell < nc))
+        r_cell = np.where(off, -1, r_cell).astype(np.int64)
+        c_cell = np.where(off, -1, c_cell).astype(np.int64)
+        # bilinear between the four centres around each point (fmax/fmin send NaN to 0)
         eps = 1e-9
         inside = (row >= -eps) & (row <= nr - 1 + eps) & (col >= -eps) & (col <= nc - 1 + eps)
-        inside &= np.isfinite(row) & np.isfinite(col)
-        r = np.clip(np.where(inside, row, 0.0), 0, nr - 1)
-        c = np.clip(np.where(inside, col, 0.0), 0, nc - 1)
-        r0 = np.minimum(np.floor(r).astype(np.int64), nr - 2)
-        c0 = np.minimum(np.floor(c).astype(np.int64), nc - 2)
+        r = np.fmin(np.fmax(row, 0.0), nr - 1.0)
+        c = np.fmin(np.fmax(col, 0.0), nc - 1.0)
+        r0 = np.minimum(np.floor(r), nr - 2.0)
+        c0 = np.minimum(np.floor(c), nc - 2.0)
         fr = r - r0
         fc = c - c0
-        d = self.depth
-        z00 = d[r0, c0]
-        z01 = d[r0, c0 + 1]
-        z10 = d[r0 + 1, c0]
-        z11 = d[r0 + 1, c0 + 1]
-        # A weight of exactly zero must not let a NaN neighbour poison an exact lookup.
-        w00, w01, w10, w11 = (1 - fr) * (1 - fc), (1 - fr) * fc, fr * (1 - fc), fr * fc
-        out = np.zeros_like(r)
-        for w, z in ((w00, z00), (w01, z01), (w10, z10), (w11, z11)):
-            use = w > 1e-12
-            out = out + np.where(use, w * np.where(use, z, 0.0), 0.0)
-            out = np.where(use & ~np.isfinite(z), np.nan, out)
-        out = np.where(inside, out, np.nan)
-        return float(out[0]) if scalar else out
+        gr, gc = 1 - fr, 1 - fc
+        w = np.stack([gr * gc, gr * fc, fr * gc, fr * fc])
+        i00 = (r0 * nc + c0).astype(np.int64)
+        idx = np.stack([i00, i00 + 1, i00 + nc, i00 + nc + 1])
+        filled, bad = self._filled()
+        # A weight of exactly zero must not let an invalid neighbour poison an exact lookup.
+        use = w > 1e-12
+        wz = np.where(use, w, 0.0) * filled[idx]
+        out = ((wz[0] + wz[1]) + wz[2]) + wz[3]
+        invalid = ~inside | (use & bad[idx]).any(axis=0)
+        out[invalid] = np.nan
+        return out, r_cell, c_cell
+
+    def depth_at(self, x, y):
+        """Bilinear depth between cell centres; NaN outside or next to an invalid cell."""
+        scalar = np.ndim(x) == 0 and np.ndim(y) == 0
+        out = self.lookup(x, y)[0]
+        return float(out[0]) if scalar else out.reshape(np.broadcast(np.asarray(x),
+                                                                     np.asarray(y)).shape)
 
     def valid_at(self, x, y):
         return np.isfinite(self.depth_at(x, y))
@@ -311,7 +345,7 @@ class Bathymetry:
         if spacing <= 0:
             raise InputError("sampling spacing must be positive")
         length = float(np.hypot(*(p1 - p0)))
-        n = max(int(math.ceil(length / spacing)), 1) + 1
+        n = int(n_steps(length, spacing)) + 1
         s = np.linspace(0.0, length, n)
         frac = s / length if length > 0 else np.zeros(n)
         xy = p0[None, :] + frac[:, None] * (p1 - p0)[None, :]

@@ -38,18 +38,27 @@ in this order (the first failure is the reason counted):
    the same change of depth, and the pre-dive replay samples the track more finely.
 
 Rejections are counted by reason in :attr:`Constraints.rejections` (a ``collections.Counter``) so a
-planner can say why it found nothing.
+planner can say why it found nothing: the checks that search (``motion_valid``,
+``motion_valid_many``, ``legs_valid``) count what they reject; ``leg_codes`` and ``path_valid``
+(probes and reports) do not, and a planner that probes counts what it decides is a rejection
+with :meth:`Constraints.count`. :meth:`Constraints.tally` gives the rejections counted during a
+block (one plan). Constraints derived with :meth:`Constraints.with_incline_margin` count into the
+same Counter.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections import Counter
 
 import numpy as np
 
 from .errors import InputError
+from .legs import angle_diff, heading_of, incoming_headings, n_steps
 from .vehicle import VehicleProfile, load_vehicle
+
+__all__ = ["Constraints", "INCLINE_MARGIN", "REASONS", "angle_diff", "heading_of"]
 
 #: Fraction of the vehicle's incline limits that plans may use (see the module notes).
 INCLINE_MARGIN = 0.9
@@ -71,20 +80,6 @@ _REASON_OF = np.array([None, *REASONS], dtype=object)
 
 _EPS = 1e-9
 _MAX_CHUNK_SAMPLES = 400_000  # samples held at once when checking many legs
-
-
-def heading_of(p0, p1):
-    """Compass bearing (radians, 0 = north, clockwise, in (-pi, pi]) from p0 to p1; vectorised."""
-    p0 = np.asarray(p0, dtype=float)
-    p1 = np.asarray(p1, dtype=float)
-    d = p1 - p0
-    return np.arctan2(d[..., 0], d[..., 1])
-
-
-def angle_diff(a, b):
-    """Absolute smallest difference between two headings (radians), in [0, pi]."""
-    d = np.mod(np.asarray(a, dtype=float) - np.asarray(b, dtype=float) + math.pi, 2 * math.pi)
-    return np.abs(d - math.pi)
 
 
 class Constraints:
@@ -141,6 +136,8 @@ class Constraints:
         self.max_descent = m * v.max_descent_pct / 100.0
         self.max_leg_length_m = v.max_leg_length_m
         self.rejections: Counter = Counter()
+        #: when set (see :meth:`recording`), every leg that passes is appended to it
+        self._passed = None
 
     # ------------------------------------------------------------------ internals
     def max_turn_rad(self, length_m):
@@ -156,43 +153,78 @@ class Constraints:
         return ", ".join(f"{k} {n}" for k, n in self.rejections.most_common())
 
     def reset_rejections(self):
-        self.rejections = Counter()
+        self.rejections.clear()
 
-    def _count(self, codes):
-        codes = np.asarray(codes)
-        bad = codes[codes != _OK]
-        if bad.size:
-            vals, counts = np.unique(bad, return_counts=True)
-            for v, n in zip(vals, counts):
-                self.rejections[REASONS[int(v) - 1]] += int(n)
+    def count(self, rejected):
+        """Count rejections: reason codes (0 = valid, not counted) or reason names (None = valid,
+        not counted), one per rejected leg."""
+        if isinstance(rejected, np.ndarray) and rejected.dtype.kind in "iu":
+            bad = rejected[rejected != _OK]
+            if bad.size:
+                vals, counts = np.unique(bad, return_counts=True)
+                for v, n in zip(vals, counts):
+                    self.rejections[REASONS[int(v) - 1]] += int(n)
+            return
+        for r in rejected:
+            if r is not None:
+                self.rejections[r] += 1
+
+    @contextlib.contextmanager
+    def tally(self):
+        """``with constraints.tally() as rej:``: ``rej`` (a Counter) holds the rejections counted
+        inside the block, by this object and by the constraints derived from it."""
+        before = Counter(self.rejections)
+        rej = Counter()
+        try:
+            yield rej
+        finally:
+            rej.update(self.rejections - before)
+
+    @contextlib.contextmanager
+    def recording(self):
+        """``with constraints.recording() as passed:``: every leg that passes a check inside the
+        block is appended to ``passed`` as ``(p0 (n, 2), p1 (n, 2), heading_in (n,))`` arrays
+        (the incoming heading NaN where the turn was not checked). For tests: which legs of a
+        planner's path the constraints actually checked."""
+        previous = self._passed
+        self._passed = []
+        try:
+            yield self._passed
+        finally:
+            self._passed = previous
+
+    def with_incline_margin(self, margin: float) -> "Constraints":
+        """The same checks with another ``incline_margin`` (never looser than this one's), counting
+        rejections into this object's Counter and recording into its record."""
+        margin = min(float(margin), self.incline_margin)
+        if margin == self.incline_margin:
+            return self
+        other = Constraints(self.bathymetry, self.vehicle, area_mask=self.area_mask,
+                            sample_spacing_m=self.sample_spacing_m, incline_margin=margin)
+        other.rejections = self.rejections
+        other._parent = self
+        return other
+
+    def _record(self, p0s, p1s, h_in, ok):
+        root = getattr(self, "_parent", self)
+        if root._passed is not None and np.any(ok):
+            root._passed.append((np.array(p0s[ok], dtype=float), np.array(p1s[ok], dtype=float),
+                                 np.array(h_in[ok], dtype=float)))
 
     def _state_codes(self, x, y):
         """Reason code per point (0 = valid) and the bilinear seafloor depth; any array shape."""
-        b = self.bathymetry
         x = np.asarray(x, dtype=float)
-        y = np.asarray(y, dtype=float)
-        depth = np.asarray(b.depth_at(x, y), dtype=float).reshape(x.shape)
-        r, c = b.cell_index(x, y)
-        r = np.asarray(r).reshape(x.shape)
-        c = np.asarray(c).reshape(x.shape)
+        depth, r, c = self.bathymetry.lookup(x, y)
         inside = r >= 0
         if self.area_mask is not None:
             inside &= self.area_mask[np.maximum(r, 0), np.maximum(c, 0)]
-        finite = np.isfinite(depth)
-        codes = np.where(
-            ~inside,
-            _OUT,
-            np.where(
-                ~finite,
-                _NOB,
-                np.where(
-                    depth < self.min_seafloor_depth_m - _EPS,
-                    _SHALLOW,
-                    np.where(depth > self.max_seafloor_depth_m + _EPS, _DEEP, _OK),
-                ),
-            ),
-        ).astype(np.int8)
-        return codes, depth
+        # the first failing condition wins: outside, no bathymetry, too shallow, too deep
+        codes = np.zeros(depth.shape, dtype=np.int8)
+        codes[depth > self.max_seafloor_depth_m + _EPS] = _DEEP
+        codes[depth < self.min_seafloor_depth_m - _EPS] = _SHALLOW
+        codes[np.isnan(depth)] = _NOB
+        codes[~inside] = _OUT
+        return codes.reshape(x.shape), depth.reshape(x.shape)
 
     def _k_samples(self, step_m):
         """Samples spanning the slope baseline (about one cell) for a sample step ``step_m``."""
@@ -224,9 +256,14 @@ class Constraints:
         p0 = np.asarray(p0, dtype=float).reshape(2)
         p1 = np.asarray(p1, dtype=float).reshape(2)
         reason = self._leg_code(p0, p1, heading_in)
-        if count and reason != _OK:
+        if reason == _OK:
+            if getattr(self, "_parent", self)._passed is not None:
+                h = np.nan if heading_in is None else float(heading_in)
+                self._record(p0[None, :], p1[None, :], np.array([h]), np.array([True]))
+            return None
+        if count:
             self.rejections[REASONS[reason - 1]] += 1
-        return None if reason == _OK else REASONS[reason - 1]
+        return REASONS[reason - 1]
 
     def _leg_code(self, p0, p1, heading_in):
         code, _ = self._state_codes(p1[:1], p1[1:])
@@ -240,7 +277,7 @@ class Constraints:
             turn = float(angle_diff(np.arctan2(dx, dy), heading_in))
             if turn > float(self.max_turn_rad(length)) + _EPS:
                 return _TURN
-        n = max(int(math.ceil(length / self.sample_spacing_m)), 1) + 1
+        n = int(n_steps(length, self.sample_spacing_m)) + 1
         t = np.arange(n) / (n - 1)
         x = p0[0] + t * dx
         y = p0[1] + t * dy
@@ -264,21 +301,16 @@ class Constraints:
         return self.leg_reason(p0, p1, heading_in) is None
 
     # ------------------------------------------------------------------ many legs
-    def motion_valid_many(self, p0, p1s, heading_in=None, return_reasons=False):
+    def motion_valid_many(self, p0, p1s, heading_in=None, return_reasons=False, count=True):
         """Vectorised :meth:`motion_valid` for many candidate ends from one start.
 
         ``heading_in`` is one heading for all, ``None``, or one per candidate (NaN = no check).
         Returns a bool array (n,) (and the reasons, ``None`` where valid, when
-        ``return_reasons``). Rejections are counted by reason.
+        ``return_reasons``). Rejections are counted by reason unless ``count=False``.
         """
         p1s = np.atleast_2d(np.asarray(p1s, dtype=float))
         p0s = np.broadcast_to(np.asarray(p0, dtype=float).reshape(1, 2), p1s.shape)
-        codes = self._check_legs(p0s, p1s, heading_in)
-        self._count(codes)
-        ok = codes == _OK
-        if return_reasons:
-            return ok, list(_REASON_OF[codes])
-        return ok
+        return self.legs_valid(p0s, p1s, heading_in, return_reasons=return_reasons, count=count)
 
     def legs_valid(self, p0s, p1s, heading_in=None, return_reasons=False, count=True):
         """Vectorised :meth:`motion_valid` for independent legs, each with its own start.
@@ -286,15 +318,35 @@ class Constraints:
         ``p0s`` and ``p1s`` are (n, 2); ``heading_in`` is one heading, ``None``, or one per leg
         (NaN = no turn check). Rejections are counted by reason unless ``count=False``.
         """
-        p1s = np.atleast_2d(np.asarray(p1s, dtype=float))
-        p0s = np.broadcast_to(np.atleast_2d(np.asarray(p0s, dtype=float)), p1s.shape)
-        codes = self._check_legs(p0s, p1s, heading_in)
+        codes = self.leg_codes(p0s, p1s, heading_in)
         if count:
-            self._count(codes)
+            self.count(codes)
         ok = codes == _OK
         if return_reasons:
             return ok, list(_REASON_OF[codes])
         return ok
+
+    def leg_codes(self, p0s, p1s, heading_in=None) -> np.ndarray:
+        """Reason code per leg ``p0s[i] -> p1s[i]`` (0 = valid, else ``REASONS[code - 1]``),
+        vectorised; nothing is counted (a probe: the caller counts what it rejects)."""
+        p1s = np.atleast_2d(np.asarray(p1s, dtype=float))
+        p0s = np.broadcast_to(np.atleast_2d(np.asarray(p0s, dtype=float)), p1s.shape)
+        n = len(p1s)
+        if heading_in is None:
+            h_in = np.full(n, np.nan)
+        else:
+            h_in = np.broadcast_to(np.asarray(heading_in, dtype=float), (n,))
+        if n == 0:
+            return np.zeros(0, dtype=np.int8)
+        codes = self._check_legs(p0s, p1s, h_in)
+        if getattr(self, "_parent", self)._passed is not None:
+            self._record(p0s, p1s, h_in, codes == _OK)
+        return codes
+
+    @staticmethod
+    def reason_of(codes) -> list:
+        """Reason names of codes (``None`` where valid)."""
+        return list(_REASON_OF[np.asarray(codes)])
 
     def path_valid(self, waypoints):
         """Check every leg of a path, the heading carried over from the previous leg.
@@ -311,26 +363,13 @@ class Constraints:
         if len(wp) == 1:
             codes, _ = self._state_codes(wp[:, 0], wp[:, 1])
             return (True, []) if codes[0] == _OK else (False, [(0, REASONS[codes[0] - 1])])
-        p0s, p1s = wp[:-1], wp[1:]
-        d = p1s - p0s
-        lengths = np.hypot(d[:, 0], d[:, 1])
-        out_heading = np.where(lengths > 0, np.arctan2(d[:, 0], d[:, 1]), np.nan)
-        # Carry the last defined heading over zero-length legs.
-        idx = np.where(np.isfinite(out_heading), np.arange(len(out_heading)), -1)
-        idx = np.maximum.accumulate(idx)
-        carried = np.where(idx >= 0, out_heading[np.maximum(idx, 0)], np.nan)
-        heading_in = np.concatenate([[np.nan], carried[:-1]])
-        codes = self._check_legs(p0s, p1s, heading_in)
+        codes = self.leg_codes(wp[:-1], wp[1:], incoming_headings(wp))
         failures = [(int(i), REASONS[int(codes[i]) - 1]) for i in np.flatnonzero(codes != _OK)]
         return (not failures), failures
 
-    def _check_legs(self, p0s, p1s, heading_in):
-        """Reason code (0 = valid) per leg p0s[i] -> p1s[i]; all numpy, chunked over legs."""
-        n = len(p1s)
-        if heading_in is None:
-            h_in = np.full(n, np.nan)
-        else:
-            h_in = np.broadcast_to(np.asarray(heading_in, dtype=float), (n,))
+    def _check_legs(self, p0s, p1s, h_in):
+        """Reason code (0 = valid) per leg p0s[i] -> p1s[i] entered on heading h_in[i] (NaN: no
+        turn check); all numpy, chunked over legs."""
         # 1. end state
         codes, _ = self._state_codes(p1s[:, 0], p1s[:, 1])
         codes = codes.astype(np.int8)
@@ -349,16 +388,15 @@ class Constraints:
         todo = np.flatnonzero(codes == _OK)
         if todo.size == 0:
             return codes
-        n_samp = np.maximum(np.ceil(lengths[todo] / self.sample_spacing_m).astype(np.int64), 1) + 1
+        n_samp = n_steps(lengths[todo], self.sample_spacing_m) + 1
         order = todo[np.argsort(n_samp, kind="stable")]  # similar lengths share a padded block
         n_sorted = np.sort(n_samp, kind="stable")
         start = 0
         while start < len(order):
-            m = int(n_sorted[start])
-            stop = start + 1
-            # grow the block while the padded size stays within the chunk budget
-            while stop < len(order) and n_sorted[stop] * (stop + 1 - start) <= _MAX_CHUNK_SAMPLES:
-                stop += 1
+            # grow the block while the padded size stays within the chunk budget (the padded
+            # size, n_sorted[j] x (j + 1 - start), grows with j)
+            padded = n_sorted[start:] * np.arange(1, len(order) - start + 1)
+            stop = start + max(1, int(np.searchsorted(padded, _MAX_CHUNK_SAMPLES, side="right")))
             legs = order[start:stop]
             codes[legs] = self._along(p0s[legs], d[legs], lengths[legs], n_sorted[start:stop])
             start = stop

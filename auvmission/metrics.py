@@ -19,6 +19,8 @@ import math
 import numpy as np
 
 from .errors import FeatureError, InputError
+from .legs import path_length as _path_length
+from .legs import sample_legs
 from .reward import as_features, farthest_first
 
 #: Pairwise-distance block for M_PD (rows x N distances held at once).
@@ -28,7 +30,7 @@ PD_BLOCK = 1 << 22
 def path_points(waypoints, spacing: float) -> np.ndarray:
     """Points every ``spacing`` metres along every leg, ends included, no duplicate at joints.
 
-    A leg of length L gets ``ceil(L / spacing)`` equal steps (as ``Bathymetry.sample_segment``);
+    A leg of length L gets ``ceil(L / spacing)`` equal steps (:func:`auvmission.legs.sample_legs`);
     zero-length legs add nothing. Returns (m, 2).
     """
     wp = np.asarray(waypoints, dtype=np.float64)
@@ -42,20 +44,12 @@ def path_points(waypoints, spacing: float) -> np.ndarray:
     if wp.shape[0] == 0:
         return np.empty((0, 2))
     d = np.diff(wp, axis=0)
-    lengths = np.hypot(d[:, 0], d[:, 1])
-    keep = lengths > 0
-    d, lengths, starts = d[keep], lengths[keep], wp[:-1][keep]
-    if lengths.size == 0:
+    keep = np.hypot(d[:, 0], d[:, 1]) > 0
+    if not keep.any():
         return wp[:1].copy()
-    steps = np.maximum(np.ceil(lengths / spacing - 1e-9), 1).astype(np.int64)
-    # Each leg contributes its points after the start (k = 1..steps); the first point is wp[0].
-    leg = np.repeat(np.arange(steps.size), steps)
-    offs = np.arange(leg.size) - np.repeat(np.cumsum(steps) - steps, steps) + 1
-    frac = offs / steps[leg]
-    pts = starts[leg] + frac[:, None] * d[leg]
-    # Land exactly on every waypoint.
-    ends = np.cumsum(steps) - 1
-    pts[ends] = wp[1:][keep]
+    # Each leg contributes its points after the start; the first point is wp[0].
+    pts, counts = sample_legs(wp[:-1][keep], wp[1:][keep], spacing)
+    pts[np.cumsum(counts) - 1] = wp[1:][keep]  # land exactly on every waypoint
     return np.vstack([wp[:1], pts])
 
 
@@ -108,10 +102,7 @@ def m_h(habitat_labels, n_classes: int) -> float:
 
 
 def path_length(waypoints) -> float:
-    wp = np.asarray(waypoints, dtype=np.float64)
-    if wp.shape[0] < 2:
-        return 0.0
-    return float(np.hypot(*np.diff(wp, axis=0).T).sum())
+    return _path_length(waypoints)
 
 
 def evaluate_path(waypoints, features, space, habitat=None, spacing=None) -> dict:

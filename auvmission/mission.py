@@ -62,6 +62,7 @@ import numpy as np
 
 from .errors import InputError
 from .geo import crs_to_string, from_lonlat, parse_crs, to_lonlat, utm_crs_for_lonlat
+from .legs import n_pieces
 
 MODES = ("depth", "altitude", "surface")
 KINDS = ("start", "transit", "survey", "end")
@@ -242,7 +243,7 @@ class Mission:
             length = float(np.hypot(*(p1 - p0)))
             fracs = []
             for a, b in zip(cuts[:-1], cuts[1:]):
-                n = max(1, int(math.ceil((b - a) * length / float(vehicle.max_leg_length_m) - 1e-9)))
+                n = int(n_pieces((b - a) * length, float(vehicle.max_leg_length_m)))
                 fracs.extend(a + (b - a) * np.arange(1, n + 1) / n)
             for f in fracs:
                 pts.append(p0 + (p1 - p0) * (1.0 if f >= 1.0 else f))

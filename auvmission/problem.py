@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from .constraints import Constraints
 from .errors import InputError, PlanningError
+from .legs import sample_leg
+from .metrics import evaluate_path
 
 #: Default expansion distance: budget / EXPANSION_BUDGET_DIVISOR, but at least
 #: EXPANSION_MIN_CELLS cells and at most the vehicle's maximum leg length. For the paper's 2500 m
@@ -95,8 +99,6 @@ class SurveyProblem:
     warnings: list = field(default_factory=list, repr=False, compare=False)
 
     def __post_init__(self):
-        from .constraints import Constraints
-
         b = self.bathymetry
         if not self.features.matches(b):
             raise InputError(
@@ -159,12 +161,7 @@ class SurveyProblem:
 
     def leg_points(self, p0, p1, include_start: bool = False) -> np.ndarray:
         """Points along a leg every ``sample_spacing_m`` (the end included)."""
-        p0 = np.asarray(p0, dtype=float)
-        p1 = np.asarray(p1, dtype=float)
-        length = float(np.hypot(*(p1 - p0)))
-        n = max(int(np.ceil(length / self.sample_spacing_m)), 1)
-        t = np.arange(0 if include_start else 1, n + 1) / n
-        return p0 + t[:, None] * (p1 - p0)
+        return sample_leg(p0, p1, self.sample_spacing_m, include_start)
 
     def leg_features_w(self, p0, p1, include_start: bool = False) -> np.ndarray:
         """Whitened features sampled along a leg, invalid samples dropped."""
@@ -172,15 +169,11 @@ class SurveyProblem:
         return z[np.isfinite(z).all(axis=1)]
 
     def evaluate(self, waypoints) -> dict:
-        from .metrics import evaluate_path
-
         return evaluate_path(np.asarray(waypoints, dtype=float), self.features, self.space,
                              habitat=self.habitat, spacing=self.sample_spacing_m)
 
     def random_valid_xy(self, n: int, rng) -> np.ndarray:
         """Random state-valid locations (rejection-sampled from valid cells)."""
-        from collections import Counter
-
         out = []
         need = n
         why = Counter()

@@ -118,32 +118,66 @@ def farthest_first(candidates_w, collected_w, method: str = "auto") -> np.ndarra
 class NearestTracker:
     """Current min distance of a fixed candidate set to a growing collected set.
 
-    ``update(new)`` costs O(n_candidates * n_new): the planners call it with the features of each
-    new path segment (e.g. the pool or the k-means centres against the path so far).
+    ``update(new)`` costs O(n_candidates * n_new). The planners keep one over their pool of aim
+    locations (each new leg's features lower every location's reward) and over the k-means
+    centres.
+
+    ``exact=True`` (the default) gives the distances of :func:`farthest_first`. ``exact=False``
+    is the planners' fast mode: squared distances from one matrix product per update,
+    ``|c|^2 + min_z (|z|^2 - 2 z.c)``, laid out so the minimum runs over the leading axis
+    (numpy's fast reduction); it loses precision only for near-identical points, which cannot
+    change which location is the most novel. :attr:`sq` holds the squared distances,
+    :attr:`distances` their square roots.
     """
 
-    def __init__(self, candidates_w):
+    def __init__(self, candidates_w, exact: bool = True):
         self.candidates_w = as_features(candidates_w, "candidates")
-        self.distances = np.full(self.candidates_w.shape[0], np.inf)
+        self.exact = bool(exact)
+        n = self.candidates_w.shape[0]
+        self.sq = np.full(n, np.inf)
         self.n_collected = 0
+        if not self.exact:
+            c = self.candidates_w
+            self.candidates_sq = np.einsum("ij,ij->i", c, c)
+            self._c_aug_t = np.ascontiguousarray(np.column_stack([c, np.ones(n)]).T)
 
     def __len__(self):
         return self.candidates_w.shape[0]
 
-    def peek(self, new_collected_w) -> np.ndarray:
-        """The distances an :meth:`update` with these features would give (nothing changes)."""
+    @property
+    def distances(self) -> np.ndarray:
+        return np.sqrt(np.maximum(self.sq, 0.0))
+
+    def _new_sq(self, new) -> np.ndarray:
+        if self.exact:
+            return farthest_first(self.candidates_w, new) ** 2
+        z_aug = np.column_stack([-2.0 * new, np.einsum("ij,ij->i", new, new)])
+        d2 = (z_aug @ self._c_aug_t).min(axis=0)
+        d2 += self.candidates_sq
+        return d2
+
+    def peek_sq(self, new_collected_w) -> np.ndarray:
+        """The squared distances an :meth:`update` with these features would give."""
         new = as_features(new_collected_w, "collected")
         if new.shape[0] == 0:
-            return self.distances.copy()
-        return np.minimum(self.distances, farthest_first(self.candidates_w, new))
+            return self.sq.copy()
+        return np.minimum(self.sq, self._new_sq(new))
+
+    def peek(self, new_collected_w) -> np.ndarray:
+        """The distances an :meth:`update` with these features would give (nothing changes)."""
+        return np.sqrt(np.maximum(self.peek_sq(new_collected_w), 0.0))
 
     def update(self, new_collected_w) -> np.ndarray:
-        """Add features to the collected set; returns the updated distances (a view, do not edit)."""
+        """Add features to the collected set; returns the updated distances."""
         new = as_features(new_collected_w, "collected")
         if new.shape[0]:
-            np.minimum(self.distances, farthest_first(self.candidates_w, new), out=self.distances)
+            np.minimum(self.sq, self._new_sq(new), out=self.sq)
             self.n_collected += new.shape[0]
         return self.distances
+
+    def set_sq(self, sq) -> None:
+        """Replace the squared distances (e.g. by a :meth:`peek_sq` that was kept)."""
+        self.sq = np.asarray(sq, dtype=float)
 
     def total(self) -> float:
         """Sum of the current distances (M_K for the centres, M_SD for the pool)."""
@@ -152,7 +186,6 @@ class NearestTracker:
     def copy(self) -> "NearestTracker":
         """An independent tracker with the same state (candidates are shared, read-only)."""
         other = NearestTracker.__new__(NearestTracker)
-        other.candidates_w = self.candidates_w
-        other.distances = self.distances.copy()
-        other.n_collected = self.n_collected
+        other.__dict__.update(self.__dict__)
+        other.sq = self.sq.copy()
         return other
