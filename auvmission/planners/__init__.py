@@ -5,7 +5,12 @@
 """
 
 from .base import (
-    PlanResult, Planner, Termination, default_iterations, get_planner, plan_multistart,
+    Planner,
+    PlanResult,
+    Termination,
+    default_iterations,
+    get_planner,
+    plan_multistart,
     planner_names,
 )
 

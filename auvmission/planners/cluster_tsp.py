@@ -75,15 +75,15 @@ from run to run, depending on the machine's speed.
 from __future__ import annotations
 
 import math
-from collections import Counter
 
 import numpy as np
 from scipy import ndimage
 
-from ..constraints import angle_diff
-from ..errors import InputError, MissingDependencyError
-from .base import Planner, PlanResult, register
-from .turns import leg_codes, turn_needed, turn_towards
+from ..legs import angle_diff, split_pieces
+from .base import Param, Planner, PlanResult, Status, register
+from .start import choose_start
+from .toolkit import pieces_valid
+from .turns import turn_needed, turn_towards
 
 GEOMETRIC_NOTE = (
     "clusters of geometric features are spatially noisy (many small scattered regions); the paper "
@@ -101,358 +101,337 @@ class ClusterTSPPlanner(Planner):
 
     name = "tsp"
     parameters = {
-        "n_clusters": (None, "mixture clusters; default the feature space's own (10 by default)"),
-        "min_region_cells": (None, "drop spatial regions smaller than this many cells; default "
-                                   "max(20, 0.1 % of the valid cells)"),
-        "max_nodes_per_cluster": (8, "most candidate nodes per cluster type"),
-        "points_per_region": (1, "nodes per region: the state-valid cell nearest the centroid, "
-                                 "then random state-valid cells"),
-        "time_limit_s": (30.0, "routing search time limit in seconds (the termination's time "
-                               "limit applies when smaller)"),
-        "solution_limit": (None, "stop the routing search after this many solutions; default "
-                                 "the termination's iteration limit"),
-        "max_repairs": (3, "times a node whose legs fail the motion check is dropped and the "
-                           "route solved again"),
-        "turn_solves": (6, "times the route is solved again with the length its turning "
-                           "manoeuvres add in the costs of its arcs"),
-        "extend_rounds": (2, "times the node set is extended with the cells of missed clusters "
-                             "nearest the route and the route solved again"),
+        "n_clusters": Param(None, "mixture clusters; default the feature space's own (10 by "
+                                  "default)", int, low=2, optional=True),
+        "min_region_cells": Param(None, "drop spatial regions smaller than this many cells; "
+                                        "default max(20, 0.1 % of the valid cells)", int, low=1,
+                                  optional=True),
+        "max_nodes_per_cluster": Param(8, "most candidate nodes per cluster type", int, low=1),
+        "points_per_region": Param(1, "nodes per region: the state-valid cell nearest the "
+                                      "centroid, then random state-valid cells", int, low=1),
+        "time_limit_s": Param(30.0, "routing search time limit in seconds (the termination's "
+                                    "time limit applies when smaller)", float, low=0.0,
+                              low_open=True),
+        "solution_limit": Param(None, "stop the routing search after this many solutions; "
+                                      "default the termination's iteration limit", int, low=1,
+                                optional=True),
+        "max_repairs": Param(3, "times a node whose legs fail the motion check is dropped and "
+                                "the route solved again", int, low=0),
+        "turn_solves": Param(6, "times the route is solved again with the length its turning "
+                                "manoeuvres add in the costs of its arcs", int, low=0),
+        "extend_rounds": Param(2, "times the node set is extended with the cells of missed "
+                                  "clusters nearest the route and the route solved again", int,
+                               low=0),
     }
 
-    # ------------------------------------------------------------------ parameters
-    def _check_params(self):
-        p = self.params
-        for key in ("max_nodes_per_cluster", "points_per_region"):
-            if not _is_int(p[key]) or p[key] < 1:
-                raise InputError(f"tsp: {key} must be a whole number of at least 1, not {p[key]!r}")
-        for key in ("max_repairs", "turn_solves", "extend_rounds"):
-            if not _is_int(p[key]) or p[key] < 0:
-                raise InputError(f"tsp: {key} must be a whole number >= 0, not {p[key]!r}")
-        if p["n_clusters"] is not None and (not _is_int(p["n_clusters"]) or p["n_clusters"] < 2):
-            raise InputError(f"tsp: n_clusters must be a whole number of at least 2, not {p['n_clusters']!r}")
-        if p["min_region_cells"] is not None and (not _is_int(p["min_region_cells"])
-                                                  or p["min_region_cells"] < 1):
-            raise InputError(f"tsp: min_region_cells must be a whole number of at least 1, "
-                             f"not {p['min_region_cells']!r}")
-        try:
-            ok = float(p["time_limit_s"]) > 0
-        except (TypeError, ValueError):
-            ok = False
-        if not ok:
-            raise InputError(f"tsp: time_limit_s must be a positive number of seconds, not {p['time_limit_s']!r}")
-        if p["solution_limit"] is not None and (not _is_int(p["solution_limit"]) or p["solution_limit"] < 1):
-            raise InputError(f"tsp: solution_limit must be a whole number of at least 1, "
-                             f"not {p['solution_limit']!r}")
-
-    # ------------------------------------------------------------------ planning
     def _plan(self, problem, stop, rng) -> PlanResult:
-        try:
-            from ortools.constraint_solver import pywrapcp  # noqa: F401
-        except ImportError as exc:  # pragma: no cover - ortools is a dependency
-            raise MissingDependencyError(
-                "the tsp planner needs OR-Tools; install it with: pip install ortools") from exc
-        self._check_params()
-        p = self.params
-        cons = problem.constraints
-        bathy = problem.bathymetry
-        before = Counter(cons.rejections)
+        return _TSPRun(self, problem, stop, rng).run()
 
-        labels, n_clusters = self._labels(problem, rng)
-        valid = labels >= 0
-        n_valid = int(valid.sum())
+class _TSPRun:
+    """The state of one Cluster-TSP plan: labels, nodes, arc lengths, the rounds of solves."""
+
+    def __init__(self, planner, problem, stop, rng):
+        self.p = p = planner.params
+        self.problem, self.stop, self.rng = problem, stop, rng
+        self.cons = cons = problem.constraints
+        bathy = problem.bathymetry
+        self.labels, self.n_clusters = _labels(p, problem, rng)
+        valid = self.labels >= 0
         min_cells = p["min_region_cells"]
         if min_cells is None:
-            min_cells = max(20, int(math.ceil(0.001 * n_valid)))
-
+            min_cells = max(20, int(math.ceil(0.001 * int(valid.sum()))))
+        self.min_cells = min_cells
         # State-valid cell centres (one vectorised check over the labelled cells).
-        state_ok = np.zeros(labels.shape, dtype=bool)
+        self.state_ok = np.zeros(self.labels.shape, dtype=bool)
         rr, cc = np.nonzero(valid)
         if rr.size:
             x, y = bathy.rc_to_xy(rr, cc)
             ok = cons.state_valid(np.column_stack([x, y]))
-            state_ok[rr[ok], cc[ok]] = True
-
+            self.state_ok[rr[ok], cc[ok]] = True
         if problem.start is not None:
             start = np.asarray(problem.start, dtype=float).reshape(2)
         else:
-            from .start import choose_start
-
             start = np.asarray(choose_start(problem, rng), dtype=float).reshape(2)
+        self.start = start
         sr, sc = bathy.cell_index(start[:1], start[1:])
         start_rc = np.array([float(sr[0]), float(sc[0])])
-        start_cluster = int(labels[sr[0], sc[0]]) if sr[0] >= 0 else -1
-
-        nodes_xy, nodes_cl, reasons, regions_info = self._nodes(
-            problem, labels, n_clusters, state_ok, min_cells, start_rc, start_cluster, rng)
-
-        expansion = float(problem.expansion_m)
-        piece_m = min(expansion, float(cons.max_leg_length_m))
-        pts = np.vstack([start[None, :], nodes_xy]) if len(nodes_xy) else start[None, :]
-        length_m, via, arc_rejections = _arc_matrix(cons, pts, piece_m)
-
-        budget_dm = int(math.floor(problem.budget_m * 10.0))
-        sol_limit = p["solution_limit"] if p["solution_limit"] is not None else stop.max_iterations
-
-        banned = set()
-        failed_legs = []
-        n_solutions = 0
-        objectives = []
-        solver_status = None
-        time_limits = []
+        self.start_cluster = int(self.labels[sr[0], sc[0]]) if sr[0] >= 0 else -1
+        self.nodes_xy, self.nodes_cl, self.reasons, self.regions_info = _nodes(
+            p, problem, self.labels, self.n_clusters, self.state_ok, min_cells, start_rc,
+            self.start_cluster, rng)
+        self.piece_m = min(float(problem.expansion_m), float(cons.max_leg_length_m))
+        self.pts = (np.vstack([start[None, :], self.nodes_xy]) if len(self.nodes_xy)
+                    else start[None, :])
+        self.length_m, self.via = _arc_matrix(cons, self.pts, self.piece_m)
         # Turning manoeuvres make a route leg longer than its arc: after each solve the route's
         # arcs get the length flown (manoeuvre at the start included) and the route is solved
         # again until the solver's costs are those of the route it returns.
-        extra_m = np.zeros_like(length_m)
-        repairs = 0
-        n_region_nodes = int(len(nodes_xy))
-        kept = None
-        extensions = 0
-        while True:  # one round per node set (extended with cells near the route)
-            refinements = 0
-            exact = False
-            round_objs = []
-            while True:
-                time_limit = float(p["time_limit_s"])
-                if stop.time_limit_s is not None:  # what is left of the termination's time
-                    time_limit = min(time_limit, max(stop.time_limit_s - stop.elapsed_s, 0.05))
-                time_limits.append(time_limit)
-                arc_m = length_m + extra_m
-                route, n_sol, objs, solver_status = _solve(
-                    arc_m, nodes_cl, banned, budget_dm, time_limit, sol_limit)
-                n_solutions += n_sol
-                objectives.extend(objs)
-                round_objs.extend(objs)
-                # the solver's objective less the penalties of the clusters it skips
-                route_dm = int(sum(_dm(arc_m[a, b]) for a, b in zip(route[:-1], route[1:])))
-                path, leg_of_wp, flown_m, arrive_h, turns = _route_path(cons, pts, route, via, piece_m)
-                ok, fails = cons.path_valid(path)
-                if not ok:
-                    last = repairs >= p["max_repairs"]
-                    bad_legs = sorted({int(leg_of_wp[i]) for i, _ in fails})
-                    for i, reason in fails:
-                        leg = int(leg_of_wp[i])
-                        failed_legs.append(_fail_entry(pts, route, leg, reason,
-                                                       "truncated" if last else "dropped_node"))
-                    if last:
-                        cut = int(fails[0][0])  # keep the waypoints before the first failing leg
-                        path = path[:cut + 1]
-                        route = route[:int(leg_of_wp[cut]) + 1]
-                        leg_of_wp = leg_of_wp[:cut]
-                        turns = [t for t in turns if t["leg"] < len(route) - 1]
-                        break
-                    # Drop the node each failing route leg flies to and solve again.
-                    for leg in bad_legs:
-                        banned.add(int(route[leg + 1]))
-                    repairs += 1
-                    continue
-                a_idx, b_idx = np.asarray(route[:-1], dtype=int), np.asarray(route[1:], dtype=int)
-                exact = bool(np.array_equal(_dm(flown_m), _dm(arc_m[a_idx, b_idx])))
-                if exact or refinements == p["turn_solves"] or stop.timed_out():
-                    break
-                extra_m[a_idx, b_idx] = flown_m - length_m[a_idx, b_idx]
-                refinements += 1
+        self.extra_m = np.zeros_like(self.length_m)
+        self.budget_dm = int(math.floor(problem.budget_m * 10.0))
+        self.sol_limit = p["solution_limit"] if p["solution_limit"] is not None \
+            else stop.max_iterations
+        self.banned = set()
+        self.failed_legs = []
+        self.n_solutions = 0
+        self.solver_status = None
+        self.time_limits = []
+        self.repairs = 0
+        self.n_region_nodes = int(len(self.nodes_xy))
 
-            # A route whose manoeuvres still overrun the budget loses its last nodes.
-            path, route, leg_of_wp, trimmed = _trim_to_budget(path, route, leg_of_wp,
-                                                              problem.budget_m)
-            turns = [t for t in turns if t["leg"] < len(route) - 1]
-            visited = _clusters_on_path(problem, labels, path)
-            score = (len(visited), -_length(path))
-            if kept is not None and score <= kept["score"]:
+    # ------------------------------------------------------------------ rounds
+    def run(self) -> PlanResult:
+        kept, extensions = None, 0
+        while True:  # one round per node set (extended with cells near the route)
+            rnd = self._solve_round()
+            if kept is not None and rnd["score"] <= kept["score"]:
                 break  # the larger node set found nothing better: keep the previous route
-            kept = {"score": score, "path": path, "route": route, "leg_of_wp": leg_of_wp,
-                    "turns": turns, "arrive_h": arrive_h, "trimmed": trimmed, "exact": exact,
-                    "refinements": refinements, "objective": route_dm if round_objs else None,
-                    "penalty": round_objs[-1] - route_dm if round_objs else None,
-                    "solver_status": solver_status}
-            # Clusters the route misses may have cells much nearer the route than the nodes
-            # of their regions: add the state-valid cells of each one nearest the route's
-            # nodes and the middles of its arcs, and solve again.
-            missing = [k for k in range(n_clusters)
-                       if k not in visited and k not in reasons and k != start_cluster]
-            if (not missing or extensions == p["extend_rounds"] or stop.timed_out()
-                    or _length(path) >= problem.budget_m):
-                break
-            r_xy = pts[np.asarray(route, dtype=int)]
-            anchors = np.vstack([r_xy, (r_xy[:-1] + r_xy[1:]) / 2]) if len(r_xy) > 1 else r_xy
-            new_xy, new_cl = _cells_near(problem, labels, state_ok, missing, anchors, pts)
-            if not len(new_xy):
+            kept = rnd
+            if extensions == self.p["extend_rounds"] or not self._extend(kept):
                 break
             extensions += 1
-            n_old = len(pts)
-            pts = np.vstack([pts, new_xy])
-            nodes_xy = pts[1:]
-            nodes_cl = np.concatenate([nodes_cl, new_cl])
-            l_new, v_new, r_new = _arc_matrix(cons, pts, piece_m, new_from=n_old)
-            l_new[:n_old, :n_old] = length_m
-            v_new[:n_old, :n_old] = via
-            length_m, via = l_new, v_new
-            arc_rejections.update(r_new)
-            e_new = np.zeros_like(length_m)
-            e_new[:n_old, :n_old] = extra_m
-            extra_m = e_new
+        return self._result(kept, extensions)
 
-        path, route, leg_of_wp = kept["path"], kept["route"], kept["leg_of_wp"]
-        turns, arrive_h, trimmed = kept["turns"], kept["arrive_h"], kept["trimmed"]
-        exact, refinements = kept["exact"], kept["refinements"]
-        solver_status = kept["solver_status"]
+    def _solve_round(self) -> dict:
+        """Solve, repair failing nodes and refine the turn costs until the solver's costs are
+        those of the route it returns (steps 4 to 7 of the module notes)."""
+        p, cons, stop = self.p, self.cons, self.stop
+        refinements, exact, round_objs = 0, False, []
+        while True:
+            time_limit = float(p["time_limit_s"])
+            if stop.time_limit_s is not None:  # what is left of the termination's time
+                time_limit = min(time_limit, max(stop.time_limit_s - stop.elapsed_s, 0.05))
+            self.time_limits.append(time_limit)
+            arc_m = self.length_m + self.extra_m
+            route, n_sol, objs, self.solver_status = _solve(
+                arc_m, self.nodes_cl, self.banned, self.budget_dm, time_limit, self.sol_limit)
+            self.n_solutions += n_sol
+            round_objs.extend(objs)
+            # the solver's objective less the penalties of the clusters it skips
+            route_dm = int(sum(_dm(arc_m[a, b]) for a, b in zip(route[:-1], route[1:])))
+            path, leg_of_wp, flown_m, arrive_h, turns = _route_path(
+                cons, self.pts, route, self.via, self.piece_m)
+            ok, fails = cons.path_valid(path)
+            if not ok:
+                last = self.repairs >= p["max_repairs"]
+                self._record_failures(route, leg_of_wp, fails, last)
+                if last:
+                    cut = int(fails[0][0])  # keep the waypoints before the first failing leg
+                    path = path[:cut + 1]
+                    route = route[:int(leg_of_wp[cut]) + 1]
+                    leg_of_wp = leg_of_wp[:cut]
+                    turns = [t for t in turns if t["leg"] < len(route) - 1]
+                    break
+                # Drop the node each failing route leg flies to and solve again.
+                for leg in sorted({int(leg_of_wp[i]) for i, _ in fails}):
+                    self.banned.add(int(route[leg + 1]))
+                self.repairs += 1
+                continue
+            a_idx, b_idx = np.asarray(route[:-1], dtype=int), np.asarray(route[1:], dtype=int)
+            exact = bool(np.array_equal(_dm(flown_m), _dm(arc_m[a_idx, b_idx])))
+            if exact or refinements == p["turn_solves"] or stop.timed_out():
+                break
+            self.extra_m[a_idx, b_idx] = flown_m - self.length_m[a_idx, b_idx]
+            refinements += 1
+        # A route whose manoeuvres still overrun the budget loses its last nodes.
+        path, route, leg_of_wp, trimmed = _trim_to_budget(path, route, leg_of_wp,
+                                                          self.problem.budget_m)
+        turns = [t for t in turns if t["leg"] < len(route) - 1]
+        visited = _clusters_on_path(self.problem, self.labels, path)
+        return {"score": (len(visited), -_length(path)), "visited": visited, "path": path,
+                "route": route, "leg_of_wp": leg_of_wp, "turns": turns, "arrive_h": arrive_h,
+                "trimmed": trimmed, "exact": exact, "refinements": refinements,
+                "objective": route_dm if round_objs else None,
+                "penalty": round_objs[-1] - route_dm if round_objs else None,
+                "solver_status": self.solver_status}
 
+    def _record_failures(self, route, leg_of_wp, fails, last):
+        for i, reason in fails:
+            self.failed_legs.append(_fail_entry(self.pts, route, int(leg_of_wp[i]), reason,
+                                                "truncated" if last else "dropped_node"))
+
+    def _extend(self, kept) -> bool:
+        """Add, for each cluster the route misses, its state-valid cells nearest the route's
+        nodes and the middles of its arcs (step 8); False when there is nothing to add."""
+        missing = [k for k in range(self.n_clusters) if k not in kept["visited"]
+                   and k not in self.reasons and k != self.start_cluster]
+        if (not missing or self.stop.timed_out()
+                or _length(kept["path"]) >= self.problem.budget_m):
+            return False
+        pts = self.pts
+        r_xy = pts[np.asarray(kept["route"], dtype=int)]
+        anchors = np.vstack([r_xy, (r_xy[:-1] + r_xy[1:]) / 2]) if len(r_xy) > 1 else r_xy
+        new_xy, new_cl = _cells_near(self.problem, self.labels, self.state_ok, missing, anchors,
+                                     pts)
+        if not len(new_xy):
+            return False
+        n_old = len(pts)
+        self.pts = np.vstack([pts, new_xy])
+        self.nodes_xy = self.pts[1:]
+        self.nodes_cl = np.concatenate([self.nodes_cl, new_cl])
+        l_new, v_new = _arc_matrix(self.cons, self.pts, self.piece_m, new_from=n_old)
+        l_new[:n_old, :n_old] = self.length_m
+        v_new[:n_old, :n_old] = self.via
+        self.length_m, self.via = l_new, v_new
+        e_new = np.zeros_like(self.length_m)
+        e_new[:n_old, :n_old] = self.extra_m
+        self.extra_m = e_new
+        return True
+
+    # ------------------------------------------------------------------ the result
+    def _result(self, kept, extensions) -> PlanResult:
+        path, route, pts = kept["path"], kept["route"], self.pts
         # Legs that were flown through a detour: report the direct leg's reason.
         for leg, (a, b) in enumerate(zip(route[:-1], route[1:])):
-            if np.isfinite(via[a, b]).all():
-                h = arrive_h[leg]
+            if np.isfinite(self.via[a, b]).all():
+                h = kept["arrive_h"][leg]
                 heading = float(h) if np.isfinite(h) else None
-                reason = _direct_reason(cons, pts[a], pts[b], piece_m, heading)
-                failed_legs.append({
+                reason = _direct_reason(self.cons, pts[a], pts[b], self.piece_m, heading)
+                self.failed_legs.append({
                     "leg": leg, "from": pts[a].round(2).tolist(), "to": pts[b].round(2).tolist(),
-                    "reason": reason, "action": "detour", "via": via[a, b].round(2).tolist(),
-                })
-
-        visited = _clusters_on_path(problem, labels, path)
-        targeted = sorted({int(nodes_cl[n - 1]) for n in route[1:]})
-        unreached = [k for k in range(n_clusters) if k not in visited]
-        unreached_reasons = {}
-        if unreached:
-            reach_m = _reach_from_start(length_m, banned)
-            for k in unreached:
-                if k in reasons:
-                    unreached_reasons[k] = reasons[k]
-                    continue
-                cand = np.flatnonzero(nodes_cl == k) + 1
-                # "no_flyable_leg": no chain of safe legs leads from the start to any of its
-                # nodes; "budget": one does, but not within the budget together with the rest.
-                best = reach_m[cand].min() if cand.size else np.inf
-                unreached_reasons[k] = "budget" if np.isfinite(best) else "no_flyable_leg"
-
+                    "reason": reason, "action": "detour",
+                    "via": self.via[a, b].round(2).tolist()})
+        visited = _clusters_on_path(self.problem, self.labels, path)
+        targeted = sorted({int(self.nodes_cl[n - 1]) for n in route[1:]})
+        unreached = [k for k in range(self.n_clusters) if k not in visited]
+        turns = kept["turns"]
         info = {
-            "n_clusters": n_clusters,
+            "n_clusters": self.n_clusters,
             "clusters_visited": visited,
             "clusters_targeted": targeted,
             "unreached_clusters": unreached,
-            "unreached_reasons": unreached_reasons,
-            "start_cluster": start_cluster,
-            "start": start.round(3).tolist(),
-            "failed_legs": failed_legs,
-            "dropped_nodes": sorted(banned),
-            "n_nodes": int(len(nodes_xy)),
-            "n_region_nodes": n_region_nodes,
+            "unreached_reasons": self._unreached_reasons(unreached),
+            "start_cluster": self.start_cluster,
+            "start": self.start.round(3).tolist(),
+            "failed_legs": self.failed_legs,
+            "dropped_nodes": sorted(self.banned),
+            "n_nodes": int(len(self.nodes_xy)),
+            "n_region_nodes": self.n_region_nodes,
             "extend_rounds": extensions,
-            "nodes_xy": nodes_xy.round(3).tolist(),
-            "nodes_cluster": [int(k) for k in nodes_cl],
+            "nodes_xy": self.nodes_xy.round(3).tolist(),
+            "nodes_cluster": [int(k) for k in self.nodes_cl],
             "route_nodes": [int(n) for n in route],
-            "regions": regions_info,
-            "min_region_cells": int(min_cells),
-            "time_limit_s": time_limits[0],
-            "solves": len(time_limits),
-            "solution_limit": sol_limit,
-            "solver_status": solver_status,
+            "regions": self.regions_info,
+            "min_region_cells": int(self.min_cells),
+            "time_limit_s": self.time_limits[0],
+            "solves": len(self.time_limits),
+            "solution_limit": self.sol_limit,
+            "solver_status": kept["solver_status"],
             "objective_dm": kept["objective"],
             "penalty_dm": kept["penalty"],
             "turns": turns,
             "turn_extra_m": round(float(sum(t["extra_m"] for t in turns)), 3),
-            "turn_solves": refinements,
-            "turn_costs_exact": exact,
-            "budget_trimmed_nodes": trimmed,
+            "turn_solves": kept["refinements"],
+            "turn_costs_exact": kept["exact"],
+            "budget_trimmed_nodes": kept["trimmed"],
         }
-        if getattr(problem.features, "kind", None) == "geometric":
+        if getattr(self.problem.features, "kind", None) == "geometric":
             info["note"] = GEOMETRIC_NOTE
-        rejections = Counter(cons.rejections)
-        rejections.subtract(before)
-        rejections = Counter({k: v for k, v in rejections.items() if v > 0})
-        rejections.update(arc_rejections)  # direct legs between nodes that failed
-        reward = len(visited) / n_clusters if n_clusters else 0.0
-        status = "ok" if not unreached else "partial"
-        return PlanResult(
-            path=path, status=status, iterations=n_solutions, reward=reward, rewards=[reward],
-            rejections=rejections, info=info,
-        )
+        reward = len(visited) / self.n_clusters if self.n_clusters else 0.0
+        status = Status.EXACT_SOLUTION if not unreached else Status.APPROXIMATE_SOLUTION
+        return PlanResult(path=path, status=status, iterations=self.n_solutions, reward=reward,
+                          rewards=[reward], info=info)
 
-    # ------------------------------------------------------------------ clusters and nodes
-    def _labels(self, problem, rng):
-        space = problem.space
-        k = self.params["n_clusters"]
-        if k is None or k == space.n_clusters_:
-            return np.asarray(space.cluster_raster(problem.features)), int(space.n_clusters_)
-        from sklearn.mixture import GaussianMixture
-
-        gmm = GaussianMixture(n_components=int(k), covariance_type="full", reg_covar=1e-6,
-                              max_iter=200, random_state=int(rng.integers(2**31 - 1)))
-        gmm.fit(space.pool_w_)
-        feats = problem.features
-        data = np.asarray(feats.data)
-        flat = data.reshape(data.shape[0], -1)
-        out = np.full(flat.shape[1], -1, dtype=np.int16)
-        idx = np.flatnonzero(np.asarray(feats.valid).ravel())
-        for s in range(0, idx.size, _LABEL_CHUNK):
-            sel = idx[s:s + _LABEL_CHUNK]
-            out[sel] = gmm.predict(space.transform(flat[:, sel].T.astype(np.float64)))
-        return out.reshape(data.shape[1:]), int(k)
-
-    def _nodes(self, problem, labels, n_clusters, state_ok, min_cells, start_rc, start_cluster, rng):
-        p = self.params
-        per_region = int(p["points_per_region"])
-        n_regions_max = max(1, int(math.ceil(p["max_nodes_per_cluster"] / per_region)))
-        structure = np.ones((3, 3), dtype=bool)
-        xy_all, cl_all, reasons, info = [], [], {}, {}
-        for k in range(n_clusters):
-            mask = labels == k
-            if not mask.any():
-                reasons[k] = "no_region"
-                info[k] = {"cells": 0, "regions": 0, "kept": 0, "nodes": 0}
+    def _unreached_reasons(self, unreached) -> dict:
+        """Why each unreached cluster was not visited ("no_region", "no_valid_point",
+        "no_flyable_leg": no chain of safe legs leads from the start to any of its nodes;
+        "budget": one does, but not within the budget together with the rest)."""
+        out = {}
+        if not unreached:
+            return out
+        reach_m = _reach_from_start(self.length_m, self.banned)
+        for k in unreached:
+            if k in self.reasons:
+                out[k] = self.reasons[k]
                 continue
-            lab, n = ndimage.label(mask, structure=structure)
-            sizes = np.bincount(lab.ravel(), minlength=n + 1)[1:]
-            n_ok = np.bincount(lab[state_ok & mask], minlength=n + 1)[1:]
-            keep = (sizes >= min_cells) & (n_ok > 0)
-            if not keep.any():
-                if n_ok.max() == 0:
-                    reasons[k] = "no_valid_point"
-                    info[k] = {"cells": int(mask.sum()), "regions": int(n), "kept": 0, "nodes": 0}
-                    continue
-                keep = np.zeros(n, dtype=bool)
-                keep[np.argmax(np.where(n_ok > 0, sizes, -1))] = True  # largest usable region
-            info[k] = {"cells": int(mask.sum()), "regions": int(n), "kept": int(keep.sum())}
-            if k == start_cluster:
-                info[k]["nodes"] = 0  # visited at the start
+            cand = np.flatnonzero(self.nodes_cl == k) + 1
+            best = reach_m[cand].min() if cand.size else np.inf
+            out[k] = "budget" if np.isfinite(best) else "no_flyable_leg"
+        return out
+
+
+# ---------------------------------------------------------------------- clusters and nodes
+def _labels(params, problem, rng):
+    """Mixture label of every valid cell (-1 elsewhere) and the number of clusters."""
+    space = problem.space
+    k = params["n_clusters"]
+    if k is None or k == space.n_clusters_:
+        return np.asarray(space.cluster_raster(problem.features)), int(space.n_clusters_)
+    from sklearn.mixture import GaussianMixture
+
+    gmm = GaussianMixture(n_components=int(k), covariance_type="full", reg_covar=1e-6,
+                          max_iter=200, random_state=int(rng.integers(2**31 - 1)))
+    gmm.fit(space.pool_w_)
+    feats = problem.features
+    data = np.asarray(feats.data)
+    flat = data.reshape(data.shape[0], -1)
+    out = np.full(flat.shape[1], -1, dtype=np.int16)
+    idx = np.flatnonzero(np.asarray(feats.valid).ravel())
+    for s in range(0, idx.size, _LABEL_CHUNK):
+        sel = idx[s:s + _LABEL_CHUNK]
+        out[sel] = gmm.predict(space.transform(flat[:, sel].T.astype(np.float64)))
+    return out.reshape(data.shape[1:]), int(k)
+
+def _nodes(p, problem, labels, n_clusters, state_ok, min_cells, start_rc, start_cluster, rng):
+    """The candidate nodes of every cluster's regions (steps 2 and 3 of the module notes)."""
+    per_region = int(p["points_per_region"])
+    n_regions_max = max(1, int(math.ceil(p["max_nodes_per_cluster"] / per_region)))
+    structure = np.ones((3, 3), dtype=bool)
+    xy_all, cl_all, reasons, info = [], [], {}, {}
+    for k in range(n_clusters):
+        mask = labels == k
+        if not mask.any():
+            reasons[k] = "no_region"
+            info[k] = {"cells": 0, "regions": 0, "kept": 0, "nodes": 0}
+            continue
+        lab, n = ndimage.label(mask, structure=structure)
+        sizes = np.bincount(lab.ravel(), minlength=n + 1)[1:]
+        n_ok = np.bincount(lab[state_ok & mask], minlength=n + 1)[1:]
+        keep = (sizes >= min_cells) & (n_ok > 0)
+        if not keep.any():
+            if n_ok.max() == 0:
+                reasons[k] = "no_valid_point"
+                info[k] = {"cells": int(mask.sum()), "regions": int(n), "kept": 0, "nodes": 0}
                 continue
-            r_idx, c_idx = np.nonzero(lab)
-            lid = lab[r_idx, c_idx]
-            cent = np.column_stack([np.bincount(lid, weights=r_idx, minlength=n + 1)[1:],
-                                    np.bincount(lid, weights=c_idx, minlength=n + 1)[1:]])
-            cent /= np.maximum(sizes, 1)[:, None]
-            ids = np.flatnonzero(keep)
-            chosen = _select_regions(ids, sizes, cent, start_rc, n_regions_max)
-            slices = ndimage.find_objects(lab)
-            count = 0
-            for rid in chosen:
-                sl = slices[rid]
-                sub = (lab[sl] == rid + 1) & state_ok[sl]
-                rs, cs = np.nonzero(sub)
-                rs = rs + sl[0].start
-                cs = cs + sl[1].start
-                d2 = (rs - cent[rid, 0]) ** 2 + (cs - cent[rid, 1]) ** 2
-                pick = [int(np.argmin(d2))]
-                if per_region > 1 and rs.size > 1:
-                    others = np.setdiff1d(np.arange(rs.size), pick)
-                    extra = rng.choice(others, size=min(per_region - 1, others.size), replace=False)
-                    pick.extend(int(i) for i in np.sort(extra))
-                for i in pick:
-                    if count >= p["max_nodes_per_cluster"]:
-                        break
-                    x, y = problem.bathymetry.rc_to_xy(rs[i], cs[i])
-                    xy_all.append((float(x), float(y)))
-                    cl_all.append(k)
-                    count += 1
-            info[k]["nodes"] = count
-        nodes_xy = np.asarray(xy_all, dtype=float).reshape(-1, 2)
-        return nodes_xy, np.asarray(cl_all, dtype=np.int64), reasons, info
+            keep = np.zeros(n, dtype=bool)
+            keep[np.argmax(np.where(n_ok > 0, sizes, -1))] = True  # largest usable region
+        info[k] = {"cells": int(mask.sum()), "regions": int(n), "kept": int(keep.sum())}
+        if k == start_cluster:
+            info[k]["nodes"] = 0  # visited at the start
+            continue
+        r_idx, c_idx = np.nonzero(lab)
+        lid = lab[r_idx, c_idx]
+        cent = np.column_stack([np.bincount(lid, weights=r_idx, minlength=n + 1)[1:],
+                                np.bincount(lid, weights=c_idx, minlength=n + 1)[1:]])
+        cent /= np.maximum(sizes, 1)[:, None]
+        ids = np.flatnonzero(keep)
+        chosen = _select_regions(ids, sizes, cent, start_rc, n_regions_max)
+        slices = ndimage.find_objects(lab)
+        count = 0
+        for rid in chosen:
+            sl = slices[rid]
+            sub = (lab[sl] == rid + 1) & state_ok[sl]
+            rs, cs = np.nonzero(sub)
+            rs = rs + sl[0].start
+            cs = cs + sl[1].start
+            d2 = (rs - cent[rid, 0]) ** 2 + (cs - cent[rid, 1]) ** 2
+            pick = [int(np.argmin(d2))]
+            if per_region > 1 and rs.size > 1:
+                others = np.setdiff1d(np.arange(rs.size), pick)
+                extra = rng.choice(others, size=min(per_region - 1, others.size), replace=False)
+                pick.extend(int(i) for i in np.sort(extra))
+            for i in pick:
+                if count >= p["max_nodes_per_cluster"]:
+                    break
+                x, y = problem.bathymetry.rc_to_xy(rs[i], cs[i])
+                xy_all.append((float(x), float(y)))
+                cl_all.append(k)
+                count += 1
+        info[k]["nodes"] = count
+    nodes_xy = np.asarray(xy_all, dtype=float).reshape(-1, 2)
+    return nodes_xy, np.asarray(cl_all, dtype=np.int64), reasons, info
 
 
 # ---------------------------------------------------------------------- helpers
-def _is_int(v) -> bool:
-    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
-
-
 def _cells_near(problem, labels, state_ok, clusters, anchors, existing):
     """For each cluster in ``clusters``, its state-valid cells nearest each anchor point (one per
     anchor, duplicates and cells already in ``existing`` left out).
@@ -499,49 +478,10 @@ def _select_regions(ids, sizes, cent, start_rc, m):
     return chosen
 
 
-def _leg_codes(cons, p0s, p1s, heading_in):
-    """Reason code per leg (0 = valid) for many independent legs, rejections not counted."""
-    return leg_codes(cons, p0s, p1s, heading_in)
-
-
-def _pieces(a, b, piece_m):
-    """Split legs a[i] -> b[i] into equal collinear pieces of at most ``piece_m``.
-
-    Returns (p0 (m, 2), p1 (m, 2), leg id (m,), piece number within its leg (m,))."""
-    d = b - a
-    length = np.hypot(d[:, 0], d[:, 1])
-    k = np.maximum(np.ceil(length / piece_m - 1e-9).astype(np.int64), 1)
-    leg = np.repeat(np.arange(len(a)), k)
-    j = np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)
-    t0 = (j / k[leg])[:, None]
-    t1 = ((j + 1) / k[leg])[:, None]
-    return a[leg] + t0 * d[leg], a[leg] + t1 * d[leg], leg, j
-
-
-def _legs_ok(cons, a, b, piece_m, heading_in=None, return_codes=False):
-    """Whether each leg a[i] -> b[i], flown in pieces, passes the motion check (heading_in: the
-    heading on arrival at a[i], NaN for none); with ``return_codes`` also the reason code of each
-    leg's first failing piece (0 = valid)."""
-    if len(a) == 0:
-        return (np.zeros(0, dtype=bool), np.zeros(0, dtype=np.int64)) if return_codes else \
-            np.zeros(0, dtype=bool)
-    p0, p1, leg, j = _pieces(a, b, piece_m)
-    h = np.arctan2(b[:, 0] - a[:, 0], b[:, 1] - a[:, 1])[leg]  # collinear: no turn inside a leg
-    first = j == 0
-    h[first] = np.nan if heading_in is None else np.asarray(heading_in, dtype=float)[leg[first]]
-    codes = _leg_codes(cons, p0, p1, h)
-    bad = np.bincount(leg, weights=(codes != 0).astype(float), minlength=len(a)) > 0
-    if not return_codes:
-        return ~bad
-    leg_code = np.zeros(len(a), dtype=np.int64)
-    failing = np.flatnonzero(codes != 0)[::-1]  # the last write wins: the first failing piece
-    leg_code[leg[failing]] = codes[failing]
-    return ~bad, leg_code
-
-
 def _arc_matrix(cons, pts, piece_m, new_from=None):
-    """Flyable length (m) of every arc i -> j (inf when none is found), the detour point of arcs
-    that are not flown directly (NaN for direct ones) and the reasons direct arcs failed.
+    """Flyable length (m) of every arc i -> j (inf when none is found) and the detour point of
+    arcs that are not flown directly (NaN for direct ones); the constraints count why direct arcs
+    failed.
     With ``new_from`` only the arcs to or from the points from that index on are computed (the
     others are left inf / NaN)."""
     n = len(pts)
@@ -551,10 +491,8 @@ def _arc_matrix(cons, pts, piece_m, new_from=None):
         ii, jj = ii[sel], jj[sel]
     a, b = pts[ii], pts[jj]
     direct = np.hypot(*(b - a).T)
-    ok, codes = _legs_ok(cons, a, b, piece_m, return_codes=True)
-    reasons = Counter()
-    for code, count in zip(*np.unique(codes[codes > 0], return_counts=True)):
-        reasons[_reason(code)] += int(count)
+    ok, codes = pieces_valid(cons, a, b, piece_m, return_codes=True)
+    cons.count(codes)  # direct legs between nodes that failed
     length = np.full((n, n), np.inf)
     length[np.arange(n), np.arange(n)] = 0.0
     length[ii[ok], jj[ok]] = direct[ok]
@@ -569,9 +507,9 @@ def _arc_matrix(cons, pts, piece_m, new_from=None):
         for f in DETOUR_FRACTIONS:
             m = mid + f * normal
             s_ok = cons.state_valid(m)
-            first = _legs_ok(cons, a[bad], m, piece_m)
+            first = pieces_valid(cons, a[bad], m, piece_m)
             h = np.arctan2(m[:, 0] - a[bad][:, 0], m[:, 1] - a[bad][:, 1])
-            second = _legs_ok(cons, m, b[bad], piece_m, heading_in=h)
+            second = pieces_valid(cons, m, b[bad], piece_m, heading_in=h)
             good = s_ok & first & second
             cost = np.hypot(*(m - a[bad]).T) + np.hypot(*(b[bad] - m).T)
             better = good & (cost < best)
@@ -580,13 +518,7 @@ def _arc_matrix(cons, pts, piece_m, new_from=None):
         found = np.isfinite(best)
         length[ii[bad[found]], jj[bad[found]]] = best[found]
         via[ii[bad[found]], jj[bad[found]]] = best_m[found]
-    return length, via, reasons
-
-
-def _reason(code) -> str:
-    from ..constraints import REASONS
-
-    return REASONS[int(code) - 1] if 0 < int(code) <= len(REASONS) else f"code_{int(code)}"
+    return length, via
 
 
 def _reach_from_start(length_m, banned):
@@ -694,7 +626,7 @@ def _route_path(cons, pts, route, via, piece_m):
             for q in legs[1:]:
                 wps.append(q[None, :])
                 leg_of.append(leg)
-            _, p1, _, _ = _pieces(np.asarray(legs[-1])[None, :], s1[None, :], piece_m)
+            _, p1, _, _ = split_pieces(np.asarray(legs[-1])[None, :], s1[None, :], piece_m)
             wps.append(p1)
             leg_of.extend([leg] * len(p1))
             prev = np.vstack([np.asarray(legs[-1])[None, :], p1])[-2]
@@ -734,7 +666,7 @@ def _dm(length_m):
 
 def _direct_reason(cons, a, b, piece_m, heading):
     """Reason the direct leg a -> b (in pieces, entered with ``heading``) fails, or None."""
-    p0, p1, _, j = _pieces(a[None, :], b[None, :], piece_m)
+    p0, p1, _, j = split_pieces(a[None, :], b[None, :], piece_m)
     h = heading
     for q0, q1 in zip(p0, p1):
         r = cons.leg_reason(q0, q1, h, count=False)

@@ -19,11 +19,13 @@ few legs (500 m for the paper's 2500 m budget and 100 m legs).
 from __future__ import annotations
 
 import math
-from collections import Counter
 
 import numpy as np
+from scipy.spatial import cKDTree
 
-from ..errors import InputError, PlanningError
+from ..errors import InputError
+from .base import NoFeasibleStart, fmt_counts
+from .toolkit import pairwise_distances, unit
 
 #: Headings tried from a candidate start, evenly spaced over the circle.
 N_HEADINGS = 16
@@ -45,20 +47,12 @@ def step_length_m(problem) -> float:
     return float(min(e, max_leg)) if max_leg else e
 
 
-def _counts(counter) -> str:
-    if not counter:
-        return "none"
-    return ", ".join(f"{k} {v}" for k, v in counter.most_common())
-
-
 def vicinity_scores(problem, xy, radius_m, rng=None) -> np.ndarray:
     """M_K of the pool points within ``radius_m`` of each location (and the location itself).
 
     Lower is more informative. ``inf`` where neither the location nor any pool point near it has
     features.
     """
-    from scipy.spatial import cKDTree
-
     xy = np.atleast_2d(np.asarray(xy, dtype=float))
     space = problem.space
     centres = np.asarray(space.centres_w_, dtype=float)
@@ -73,7 +67,7 @@ def vicinity_scores(problem, xy, radius_m, rng=None) -> np.ndarray:
     pool_w = np.asarray(pool_w, dtype=float)
 
     def dist_to_centres(z):
-        d = np.sqrt(((z[:, None, :] - centres[None, :, :]) ** 2).sum(-1))
+        d = pairwise_distances(z, centres)
         return np.where(np.isfinite(d), d, np.inf)
 
     best = dist_to_centres(problem.features_w(xy))  # (n, K): the location's own feature
@@ -95,7 +89,7 @@ def leaving_headings(problem, xy, n_headings: int = N_HEADINGS, rng=None) -> int
     step = step_length_m(problem)
     off = 0.0 if rng is None else float(rng.uniform(0, 2 * math.pi / n_headings))
     b = off + np.arange(n_headings) * (2 * math.pi / n_headings)
-    ends = np.asarray(xy, dtype=float)[None, :] + step * np.column_stack([np.sin(b), np.cos(b)])
+    ends = np.asarray(xy, dtype=float)[None, :] + step * unit(b)
     ok = problem.constraints.motion_valid_many(np.asarray(xy, dtype=float), ends, heading_in=None)
     return int(np.count_nonzero(ok))
 
@@ -105,7 +99,8 @@ def choose_start(problem, rng, n_candidates: int = 200, radius_m: float | None =
     """The start of a plan: ``problem.start`` when given (validated when the problem was built),
     else the most informative candidate the vehicle can leave (see the module docstring).
 
-    Raises :class:`PlanningError` naming the rejection counts when no candidate is feasible.
+    Raises :class:`~.base.NoFeasibleStart` naming the rejection counts when no candidate is
+    feasible.
     """
     if problem.start is not None:
         return np.asarray(problem.start, dtype=float).reshape(2).copy()
@@ -115,20 +110,16 @@ def choose_start(problem, rng, n_candidates: int = 200, radius_m: float | None =
     radius = default_radius_m(problem) if radius_m is None else float(radius_m)
     if not (radius > 0 and math.isfinite(radius)):
         raise InputError(f"start search radius {radius_m!r}: must be a positive distance in metres")
-    c = problem.constraints
-    before = Counter(c.rejections)
-    cand = problem.random_valid_xy(n_candidates, rng)
-    scores = vicinity_scores(problem, cand, radius, rng)
-    order = np.argsort(scores, kind="stable")
-    for i in order:
-        if leaving_headings(problem, cand[i], rng=rng) >= min_exits:
-            return cand[i].copy()
-    counts = Counter(c.rejections)
-    counts.subtract(before)
-    counts = Counter({k: v for k, v in counts.items() if v > 0})
-    raise PlanningError(
+    with problem.constraints.tally() as counts:
+        cand = problem.random_valid_xy(n_candidates, rng)
+        scores = vicinity_scores(problem, cand, radius, rng)
+        order = np.argsort(scores, kind="stable")
+        for i in order:
+            if leaving_headings(problem, cand[i], rng=rng) >= min_exits:
+                return cand[i].copy()
+    raise NoFeasibleStart(
         f"no feasible start: from none of {len(cand)} candidate starts can the vehicle fly at "
         f"least {min_exits} of {N_HEADINGS} headings of one {step_length_m(problem):g} m leg "
-        f"(rejections: {_counts(counts)}); use a vehicle with looser limits, a shorter "
+        f"(rejections: {fmt_counts(counts)}); use a vehicle with looser limits, a shorter "
         "--expansion or a larger area"
     )

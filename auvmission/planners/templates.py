@@ -57,13 +57,13 @@ counts (pre-filter reasons and motion-check reasons of the candidates checked).
 from __future__ import annotations
 
 import math
-from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import InputError, PlanningError
-from .base import PlanResult, Planner, register
+from ..legs import n_pieces, sample_legs
+from .base import Param, Planner, PlanResult, Status, register
 from .start import step_length_m
 
 SHAPES = ("broad_grid", "lawnmower")
@@ -210,7 +210,7 @@ def split_legs(corners, max_piece_m: float, min_piece_m: float = 0.0) -> np.ndar
     c = np.asarray(corners, dtype=float)
     d = np.diff(c, axis=0)
     lengths = np.hypot(d[:, 0], d[:, 1])
-    n = np.maximum(np.ceil(lengths / max_piece_m - 1e-9), 1)
+    n = n_pieces(lengths, max_piece_m)
     if min_piece_m > 0:
         n = np.minimum(n, np.maximum(np.floor(lengths / min_piece_m + 1e-9), 1))
     n = n.astype(np.int64)
@@ -230,13 +230,8 @@ def _sample_points(corner_list, spacing):
     p0 = np.vstack([c[:-1] for c in corner_list])
     p1 = np.vstack([c[1:] for c in corner_list])
     owner_leg = np.repeat(np.arange(len(corner_list)), [len(c) - 1 for c in corner_list])
-    d = p1 - p0
-    lengths = np.hypot(d[:, 0], d[:, 1])
-    steps = np.maximum(np.ceil(lengths / spacing - 1e-9), 1).astype(np.int64)
-    leg = np.repeat(np.arange(len(steps)), steps)
-    k = np.arange(leg.size) - np.repeat(np.cumsum(steps) - steps, steps) + 1
-    pts = p0[leg] + (k / steps[leg])[:, None] * d[leg]
-    owner = owner_leg[leg]
+    pts, counts = sample_legs(p0, p1, spacing)
+    owner = np.repeat(owner_leg, counts)
     # each candidate: its first point, then its leg points (already grouped by candidate)
     n_cand = len(corner_list)
     per = np.bincount(owner, minlength=n_cand) + 1
@@ -254,38 +249,27 @@ class TemplatePlacement(Planner):
     name = "templates"
     default_iterations = 1000  # candidate placements, as the paper's 1000 candidate surveys
     parameters = {
-        "n_candidates": (1000, "random template placements scored (an iteration limit caps them)"),
-        "shapes": ("broad_grid,lawnmower", "templates drawn from: broad_grid, lawnmower"),
-        "line_spacing_m": (None, "lawnmower line spacing (m); default: the expansion distance"),
-        "min_scale": (1.0, "smallest template length as a fraction of the budget (0, 1]"),
+        "n_candidates": Param(1000, "random template placements scored (an iteration limit caps "
+                                    "them)", int, low=1),
+        "shapes": Param("broad_grid,lawnmower", "templates drawn from", str, choices=SHAPES,
+                        multiple=True),
+        "line_spacing_m": Param(None, "lawnmower line spacing (m); default: the expansion "
+                                      "distance", float, low=0.0, low_open=True, optional=True),
+        "min_scale": Param(1.0, "smallest template length as a fraction of the budget", float,
+                           low=0.0, high=1.0, low_open=True),
     }
 
     def _config(self, problem):
         p = self.params
-        n = int(p["n_candidates"])
-        if n < 1:
-            raise InputError("templates n_candidates must be at least 1")
-        shapes = p["shapes"]
-        if isinstance(shapes, str):
-            shapes = [s.strip() for s in shapes.split(",") if s.strip()]
-        shapes = tuple(shapes)
-        bad = [s for s in shapes if s not in SHAPES]
-        if bad or not shapes:
-            raise InputError(f"templates shapes {', '.join(bad) or '(none)'}: choose from "
-                             f"{', '.join(SHAPES)}")
-        min_scale = float(p["min_scale"])
-        if not (0.0 < min_scale <= 1.0):
-            raise InputError(f"templates min_scale {min_scale:g}: must be in (0, 1]")
+        n = p["n_candidates"]
+        shapes = tuple(s.strip() for s in p["shapes"].split(","))
+        min_scale = p["min_scale"]
         geom = corner_geometry(problem)
         turn_m = 2.0 * geom.setback_m + geom.min_leg_m  # shortest cross leg
         spacing = p["line_spacing_m"]
         if spacing is None:
             spacing = max(float(problem.expansion_m), turn_m)
         else:
-            spacing = float(spacing)
-            if not (spacing > 0 and math.isfinite(spacing)):
-                raise InputError(f"templates line_spacing_m {spacing!r}: must be a positive "
-                                 "distance in metres")
             if "lawnmower" in shapes and spacing < turn_m:
                 raise InputError(
                     f"templates line_spacing_m {spacing:g} m is shorter than the {turn_m:.1f} m "
@@ -346,8 +330,9 @@ class TemplatePlacement(Planner):
             desc.append(d)
         return corners, desc
 
-    def _score(self, problem, corners, rejections):
-        """M_K of each candidate (inf where the pre-filter drops it)."""
+    def _score(self, problem, corners):
+        """M_K of each candidate (inf where the pre-filter drops it; the first invalid point of
+        each dropped candidate counted by the constraints)."""
         cons = problem.constraints
         pts, starts = _sample_points(corners, float(problem.sample_spacing_m))
         n = len(corners)
@@ -358,8 +343,7 @@ class TemplatePlacement(Planner):
             first_bad = np.full(n, -1)
             bad_idx = np.flatnonzero(~ok)
             first_bad[owner[bad_idx[::-1]]] = bad_idx[::-1]  # earliest invalid point per candidate
-            reasons = cons.state_reasons(pts[first_bad[bad_any]])
-            rejections.update(r for r in reasons if r)
+            cons.count(cons.state_reasons(pts[first_bad[bad_any]]))
         mk = np.full(n, np.inf)
         keep = ~bad_any
         if not keep.any():
@@ -394,19 +378,18 @@ class TemplatePlacement(Planner):
         cons = problem.constraints
         piece = piece_length_m(problem)
         corner = geom.min_leg_m
-        rejections = Counter()
         best_mk, best_path, best_desc = math.inf, np.empty((0, 2)), None
         rewards = []
         done = 0
         n_prefiltered = n_checked = n_feasible = 0
-        status = "ok"
+        status = Status.ITERATION_LIMIT  # every candidate scored
         while done < n_total:
             if stop.done(done):
-                status = "time_limit" if stop.timed_out() else "iteration_limit"
+                status = stop.status()
                 break
             m = min(BATCH, n_total - done)
             corners, desc = self._draw(problem, rng, m, shapes, min_scale, spacing, geom)
-            mk = self._score(problem, corners, rejections)
+            mk = self._score(problem, corners)
             done += m
             n_prefiltered += int(np.count_nonzero(~np.isfinite(mk)))
             for i in np.argsort(mk, kind="stable"):
@@ -420,11 +403,8 @@ class TemplatePlacement(Planner):
                     best_mk, best_path, best_desc = float(mk[i]), path, desc[i]
                     rewards.append(best_mk)
                     break
-                rejections[failures[0][1]] += 1
-        if best_desc is None:
-            status = "infeasible"
+                cons.count([failures[0][1]])
         info = {"objective": "m_k (lower is better)", "candidates": done, "shapes": list(shapes),
                 "prefiltered": n_prefiltered, "checked": n_checked, "template": best_desc}
         return PlanResult(path=best_path, status=status, iterations=done,
-                          reward=best_mk if best_desc else 0.0, rewards=rewards,
-                          rejections=rejections, info=info)
+                          reward=best_mk if best_desc else 0.0, rewards=rewards, info=info)

@@ -14,12 +14,12 @@ the budget's length fits, the planner reports failure with the rejection counts.
 from __future__ import annotations
 
 import math
-from collections import Counter
 
 import numpy as np
 
 from ..errors import InputError, PlanningError
-from .base import PlanResult, Planner, _fmt_counts, register
+from ..legs import n_pieces, n_steps
+from .base import Param, Planner, PlanResult, Status, fmt_counts, register
 from .start import step_length_m
 
 #: Lines drawn and checked together.
@@ -29,7 +29,7 @@ MAX_TRIES = 4000
 
 
 def _line_waypoints(p0, bearing, length_m, leg_m):
-    n_legs = max(int(math.ceil(length_m / leg_m - 1e-9)), 1)
+    n_legs = int(n_pieces(length_m, leg_m))
     t = np.linspace(0.0, 1.0, n_legs + 1)
     d = np.array([math.sin(bearing), math.cos(bearing)]) * length_m
     wp = p0[None, :] + t[:, None] * d[None, :]
@@ -48,41 +48,45 @@ def sample_transects(problem, n: int, rng, max_tries: int = MAX_TRIES, start=Non
     length = float(problem.budget_m)
     leg = step_length_m(problem)
     spacing = float(c.sample_spacing_m)
-    m = max(int(math.ceil(length / spacing)), 1) + 1
+    m = int(n_steps(length, spacing)) + 1
     t = np.linspace(0.0, 1.0, m)
     paths: list = []
-    why: Counter = Counter()
     tries = 0
-    while len(paths) < n and tries < max_tries:
-        if stop is not None and stop.timed_out():
-            break
-        b = min(BATCH, max_tries - tries)
-        tries += b
-        if start is None:
-            p0 = problem.random_valid_xy(b, rng)
-            if len(p0) < b:
-                p0 = p0[rng.integers(0, len(p0), b)]
-        else:
-            p0 = np.repeat(np.asarray(start, dtype=float).reshape(1, 2), b, axis=0)
-        bearing = rng.uniform(0.0, 2 * math.pi, b)
-        d = np.column_stack([np.sin(bearing), np.cos(bearing)]) * length
-        pts = p0[:, None, :] + t[None, :, None] * d[:, None, :]  # (b, m, 2)
-        ok = c.state_valid(pts.reshape(-1, 2)).reshape(b, m)
-        good = ok.all(axis=1)
-        bad = np.flatnonzero(~good)
-        if bad.size:
-            first = np.argmax(~ok[bad], axis=1)
-            why.update(r for r in c.state_reasons(pts[bad, first]) if r)
-        for i in np.flatnonzero(good):
-            wp = _line_waypoints(p0[i], float(bearing[i]), length, leg)
-            valid, failures = c.path_valid(wp)
-            if valid:
-                paths.append(wp)
-                if len(paths) >= n:
-                    break
-            else:
-                why[failures[0][1]] += 1
+    with c.tally() as why:
+        while len(paths) < n and tries < max_tries and not (stop is not None and stop.timed_out()):
+            b = min(BATCH, max_tries - tries)
+            tries += b
+            _batch(problem, c, b, rng, start, length, leg, t, m, paths, n)
     return paths, tries, why
+
+
+def _batch(problem, c, b, rng, start, length, leg, t, m, paths, n):
+    """Draw and check ``b`` lines; feasible ones are appended to ``paths`` (up to ``n``), the
+    first failing check of each other line is counted by the constraints."""
+    if start is None:
+        p0 = problem.random_valid_xy(b, rng)
+        if len(p0) < b:
+            p0 = p0[rng.integers(0, len(p0), b)]
+    else:
+        p0 = np.repeat(np.asarray(start, dtype=float).reshape(1, 2), b, axis=0)
+    bearing = rng.uniform(0.0, 2 * math.pi, b)
+    d = np.column_stack([np.sin(bearing), np.cos(bearing)]) * length
+    pts = p0[:, None, :] + t[None, :, None] * d[:, None, :]  # (b, m, 2)
+    ok = c.state_valid(pts.reshape(-1, 2)).reshape(b, m)
+    good = ok.all(axis=1)
+    bad = np.flatnonzero(~good)
+    if bad.size:
+        first = np.argmax(~ok[bad], axis=1)
+        c.count(c.state_reasons(pts[bad, first]))
+    for i in np.flatnonzero(good):
+        wp = _line_waypoints(p0[i], float(bearing[i]), length, leg)
+        valid, failures = c.path_valid(wp)
+        if valid:
+            paths.append(wp)
+            if len(paths) >= n:
+                return
+        else:
+            c.count([failures[0][1]])
 
 
 def random_transects(problem, n: int = 100, seed=0, max_tries: int | None = None) -> list:
@@ -97,7 +101,7 @@ def random_transects(problem, n: int = 100, seed=0, max_tries: int | None = None
     if not paths:
         raise PlanningError(
             f"no straight transect of {problem.budget_m:g} m fits the area under the vehicle's "
-            f"limits in {tried} tries (rejections: {_fmt_counts(why)}); lower --budget or use a "
+            f"limits in {tried} tries (rejections: {fmt_counts(why)}); lower --budget or use a "
             "larger area"
         )
     return paths
@@ -109,22 +113,20 @@ class RandomTransect(Planner):
 
     name = "transect"
     parameters = {
-        "max_tries": (MAX_TRIES, "random lines tried before reporting failure"),
+        "max_tries": Param(MAX_TRIES, "random lines tried before reporting failure", int, low=1),
     }
 
     def _plan(self, problem, stop, rng) -> PlanResult:
-        max_tries = int(self.params["max_tries"])
-        if max_tries < 1:
-            raise InputError("transect max_tries must be at least 1")
+        max_tries = self.params["max_tries"]
         paths, tries, why = sample_transects(problem, 1, rng, max_tries=max_tries,
                                              start=problem.start, stop=stop)
         if not paths:
             status = "time limit reached" if stop.timed_out() else "failed"
             raise PlanningError(
                 f"transect: no straight line of {problem.budget_m:g} m fits the area under the "
-                f"vehicle's limits in {tries} tries ({status}; rejections: {_fmt_counts(why)}); "
+                f"vehicle's limits in {tries} tries ({status}; rejections: {fmt_counts(why)}); "
                 "lower --budget, give another --start or use a larger area"
             )
         path = paths[0]
-        return PlanResult(path=path, status="ok", iterations=tries, reward=0.0,
-                          rejections=why, info={"tries": tries})
+        return PlanResult(path=path, status=Status.EXACT_SOLUTION, iterations=tries, reward=0.0,
+                          info={"tries": tries})

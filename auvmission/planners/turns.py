@@ -28,6 +28,9 @@ import math
 
 import numpy as np
 
+from ..legs import n_pieces
+from .toolkit import TURN_MARGIN, pieces_valid
+
 #: Sharpest turn per chord (radians): a coarser polygon strays further from the vehicle's arc.
 MAX_CHORD_TURN = 0.5 * math.pi
 #: Arcs tried, as multiples of the shortest chord for the turn.
@@ -37,37 +40,8 @@ LAST_TURN_FRACTIONS = (0.25, 0.5, 0.75, 1.0)
 #: Straight chords flown before the arc (a teardrop for targets too close to turn onto).
 RUN_OUTS = (0, 1, 2, 4)
 #: Relative margin kept from the turn limit so that rounding never fails a planned turn.
-_MARGIN = 1e-6
+_MARGIN = TURN_MARGIN
 _TWO_PI = 2.0 * math.pi
-
-
-def leg_codes(cons, p0s, p1s, heading_in):
-    """Reason code per leg p0s[i] -> p1s[i] (0 = valid; ``heading_in`` NaN = no turn check),
-    vectorised; rejections are not counted (a planner's probe, not a search step)."""
-    p0s = np.asarray(p0s, dtype=float).reshape(-1, 2)
-    p1s = np.asarray(p1s, dtype=float).reshape(-1, 2)
-    if len(p0s) == 0:
-        return np.zeros(0, dtype=np.int8)
-    if hasattr(cons, "_check_legs"):
-        return np.asarray(cons._check_legs(p0s, p1s, heading_in))
-    from ..constraints import REASONS  # pragma: no cover - plain fallback
-
-    h_all = np.broadcast_to(np.asarray(np.nan if heading_in is None else heading_in, dtype=float),
-                            (len(p0s),))
-    out = np.zeros(len(p0s), dtype=np.int8)
-    for i in range(len(p0s)):
-        h = float(h_all[i]) if np.isfinite(h_all[i]) else None
-        r = cons.leg_reason(p0s[i], p1s[i], h, count=False)
-        out[i] = 0 if r is None else REASONS.index(r) + 1
-    return out
-
-
-def n_pieces(length_m, max_piece_m):
-    """Equal pieces a leg of ``length_m`` is flown in (at least one): ``ceil(L / max_piece_m)``."""
-    length_m = np.asarray(length_m, dtype=float)
-    if max_piece_m is None or not math.isfinite(max_piece_m):
-        return np.ones(length_m.shape, dtype=np.int64)
-    return np.maximum(np.ceil(length_m / float(max_piece_m) - 1e-9), 1).astype(np.int64)
 
 
 def chord_geometry(cons, max_chord_m=None, scale=1.0):
@@ -176,7 +150,7 @@ def turn_towards(constraints, p, heading_in, target, max_piece_m=None, check_tar
     # the full chords flown before each candidate's last chord must all pass
     n_full = int(np.flatnonzero(ok.any(axis=(0, 2))).max())
     if n_full:
-        codes = leg_codes(cons, verts[:, :n_full].reshape(-1, 2),
+        codes = cons.leg_codes(verts[:, :n_full].reshape(-1, 2),
                           verts[:, 1:n_full + 1].reshape(-1, 2),
                           h_at[:, :n_full].reshape(-1)).reshape(s, n_full)
         prefix = np.concatenate([np.ones((s, 1), bool), np.cumprod(codes == 0, axis=1) > 0],
@@ -187,7 +161,7 @@ def turn_towards(constraints, p, heading_in, target, max_piece_m=None, check_tar
         return None
     order = np.argsort((ck + 1) * chord[cs] + dist[cs, ck, cf], kind="stable")  # shortest first
     cs, ck, cf = cs[order], ck[order], cf[order]
-    good = leg_codes(cons, verts[cs, ck], v_end[cs, ck, cf], h_at[cs, ck]) == 0
+    good = cons.leg_codes(verts[cs, ck], v_end[cs, ck, cf], h_at[cs, ck]) == 0
     cs, ck, cf = cs[good], ck[good], cf[good]
     if check_target_leg and cs.size:
         good = _target_legs_ok(cons, v_end[cs, ck, cf], h_end[cs, ck, cf], target, max_piece_m)
@@ -201,14 +175,6 @@ def turn_towards(constraints, p, heading_in, target, max_piece_m=None, check_tar
 def _target_legs_ok(cons, starts, headings, target, max_piece_m):
     """Whether the leg from each start to ``target``, in equal pieces of at most ``max_piece_m``
     and entered on ``headings`` (NaN: no turn check), passes the motion checks."""
-    d = target - starts
-    length = np.hypot(d[:, 0], d[:, 1])
-    k = n_pieces(length, max_piece_m)
-    leg = np.repeat(np.arange(len(starts)), k)
-    jj = np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)
-    p0 = starts[leg] + (jj / k[leg])[:, None] * d[leg]
-    p1 = starts[leg] + ((jj + 1) / k[leg])[:, None] * d[leg]
-    h = np.arctan2(d[:, 0], d[:, 1])[leg]  # collinear pieces: no turn inside the leg
-    h[jj == 0] = np.asarray(headings, dtype=float)[leg[jj == 0]]
-    codes = leg_codes(cons, p0, p1, h)
-    return np.bincount(leg, weights=(codes != 0).astype(float), minlength=len(starts)) == 0
+    starts = np.asarray(starts, dtype=float).reshape(-1, 2)
+    return pieces_valid(cons, starts, np.broadcast_to(target, starts.shape), max_piece_m,
+                        heading_in=headings)

@@ -15,6 +15,7 @@ from auvmission.constraints import REASONS
 from auvmission.errors import InputError
 from auvmission.features.geometric import geometric_features
 from auvmission.planners import cluster_tsp
+from auvmission.planners.base import Status
 from auvmission.planners.base import Termination, get_planner
 from auvmission.problem import SurveyProblem
 from auvmission.space import FeatureSpace
@@ -59,7 +60,7 @@ def full(site, vehicle):
 def test_visits_every_cluster_with_adequate_budget(full):
     prob, res = full
     assert res.metrics["m_c"] == 1.0
-    assert res.status == "ok"
+    assert res.status == Status.EXACT_SOLUTION
     assert res.info["clusters_visited"] == list(range(N_CLUSTERS))
     assert res.info["unreached_clusters"] == []
     assert res.length_m <= prob.budget_m
@@ -119,7 +120,7 @@ def test_small_budget_reports_unreached_clusters(site, vehicle):
     prob = make_problem(site, vehicle, 100)
     res = plan(prob, seed=0)
     assert res.length_m <= 100
-    assert res.status == "partial"
+    assert res.status == Status.APPROXIMATE_SOLUTION
     unreached = res.info["unreached_clusters"]
     assert unreached
     assert set(unreached).isdisjoint(res.info["clusters_visited"])

@@ -1,13 +1,14 @@
-"""InfoRRT's return rule and its coverage completion (``complete_path``) on a synthetic site."""
+"""Path completion (``complete_path``) and InfoRRT's return rule on a synthetic site."""
 
 import numpy as np
 import pytest
 
 from auvmission.pipeline import build_problem
 from auvmission.planners import Termination, get_planner
-from auvmission.planners.rrt import (COMPLETION_INCLINE_MARGIN, _coverage_gain, complete_path,
-                                     completion_constraints)
+from auvmission.planners.completion import (COMPLETION_INCLINE_MARGIN, complete_path,
+                                            completion_constraints, coverage_gain)
 from auvmission.planners.start import step_length_m
+from auvmission.planners.toolkit import AimPool, pairwise_distances
 from auvmission.synthetic import make_site
 
 BUDGET_M = 1200.0
@@ -20,12 +21,8 @@ def problem():
 
 
 def _pool(problem):
-    rng = np.random.default_rng(0)
-    xy = problem.random_valid_xy(3000, rng)
-    z = problem.features_w(xy)
-    ok = np.isfinite(z).all(axis=1)
-    xy, z = xy[ok], z[ok]
-    return xy, z, np.sqrt(((z[:, None, :] - problem.space.centres_w_[None, :, :]) ** 2).sum(-1))
+    pool = AimPool.draw(problem, 3000, np.random.default_rng(0))
+    return pool, pairwise_distances(pool.z, problem.space.centres_w_)
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +38,7 @@ def _complete(problem, pool, path):
 def test_coverage_gain_is_the_m_k_decrease():
     centre_d = np.array([1.0, 0.5, 2.0])
     pool_cd = np.array([[0.5, 0.5, 3.0], [2.0, 0.1, 0.0], [9.0, 9.0, 9.0]])
-    np.testing.assert_allclose(_coverage_gain(centre_d, pool_cd), [0.5, 2.4, 0.0])
+    np.testing.assert_allclose(coverage_gain(centre_d, pool_cd), [0.5, 2.4, 0.0])
 
 
 @pytest.fixture(scope="module")

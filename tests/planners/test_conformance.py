@@ -191,7 +191,7 @@ def mixed():
 
 def test_budget_shorter_than_one_expansion(synthetic):
     with pytest.raises(InputError, match="shorter than one expansion"):
-        build_problem(synthetic.bathymetry, "sparus2", 30.0, expansion_m=40.0)
+        build_problem(synthetic.bathymetry, "sparus2", 10.0)
 
 
 @pytest.mark.parametrize("where, reason", [

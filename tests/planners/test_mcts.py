@@ -43,8 +43,8 @@ def test_registered():
 
 
 def test_children_cap_and_sibling_angle(planned):
-    planner, res = planned
-    tree = planner.tree_
+    _, res = planned
+    tree = res.run_state.tree
     assert len(tree) > 20
     assert max(len(c) for c in tree.children) <= 3
     assert max(len(c) for c in tree.children) == 3  # the cap is reached somewhere
@@ -56,8 +56,8 @@ def test_children_cap_and_sibling_angle(planned):
 
 
 def test_tree_legs_are_valid_motions(planned, problem):
-    planner, _ = planned
-    tree = planner.tree_
+    _, res = planned
+    tree = res.run_state.tree
     cons = problem.constraints
     for v in range(1, len(tree)):
         u = tree.parent[v]
@@ -69,8 +69,8 @@ def test_tree_legs_are_valid_motions(planned, problem):
 
 @pytest.mark.parametrize("mode", ["depth", "root"])
 def test_normalised_values_in_unit_interval(problem, mode):
-    planner, _ = run(problem, seed=1, iterations=80, normalise=mode)
-    tree = planner.tree_
+    _, res = run(problem, seed=1, iterations=80, normalise=mode)
+    tree = res.run_state.tree
     vals = np.array([tree.normalised(c) for c in range(1, len(tree))])
     assert np.all(vals >= 0.0) and np.all(vals <= 1.0)
     assert vals.max() > 0.0
@@ -125,8 +125,8 @@ def test_backprop_matches_the_patten_formula():
 
 
 def test_backprop_on_a_planned_tree(planned):
-    planner, _ = planned
-    tree = planner.tree_
+    _, res = planned
+    tree = res.run_state.tree
     assert tree.N[0] == len(tree)  # one simulation per node
     for v in range(len(tree)):
         assert tree.N[v] == 1 + sum(tree.N[c] for c in tree.children[v])
@@ -136,13 +136,20 @@ def test_backprop_on_a_planned_tree(planned):
 def test_plan_is_valid_and_within_budget(planned, problem):
     _, res = planned
     assert res.length_m <= BUDGET_M + 1e-6
-    assert res.length_m > 0.9 * BUDGET_M  # the completion spends the budget
     ok, failures = problem.constraints.path_valid(res.path)
     assert ok, failures
     assert res.status == "iteration_limit" and res.iterations == 150
     assert res.info["extracted"] in ("greedy", "rollout")
     assert res.metrics["m_k"] == pytest.approx(
         min(res.info["m_k_greedy"], res.info["m_k_rollout"]), rel=1e-6)
+
+
+def test_completion_spends_the_budget(problem):
+    # the extracted path is completed to the budget unless it ends in a dead end (and then
+    # only when that path explains the feature space better than a continuation would)
+    lengths = [run(problem, seed=s, iterations=60)[1].length_m for s in range(6)]
+    assert max(lengths) <= BUDGET_M + 1e-6
+    assert sum(length > 0.9 * BUDGET_M for length in lengths) >= 5, lengths
 
 
 def test_given_start_is_used(problem):
@@ -163,7 +170,8 @@ def test_same_seed_same_plan(problem):
 
 
 def test_legs_valid_matches_one_leg_checks(problem):
-    """The stitched many-start check gives the one-leg answers, heading carried."""
+    """The constraints' many-start check (what InfoMCTS's rollouts use) gives the one-leg
+    answers, heading carried."""
     rng = np.random.default_rng(0)
     cons = problem.constraints
     p0 = problem.random_valid_xy(60, rng)
@@ -172,15 +180,15 @@ def test_legs_valid_matches_one_leg_checks(problem):
     p1 = p0 + length[:, None] * np.column_stack([np.sin(bearing), np.cos(bearing)])
     heading = rng.uniform(-math.pi, math.pi, 60)
     heading[::7] = np.nan
-    ok, reasons = mcts.legs_valid(cons, p0, p1, heading)
+    ok, reasons = cons.legs_valid(p0, p1, heading, return_reasons=True, count=False)
     expect = [cons.leg_reason(a, b, None if math.isnan(h) else h, count=False)
               for a, b, h in zip(p0, p1, heading)]
     assert reasons == expect
     np.testing.assert_array_equal(ok, [e is None for e in expect])
     assert (~ok).any() and ok.any()
-    # one shared start goes through motion_valid_many
-    ok1, reasons1 = mcts.legs_valid(cons, np.repeat(p0[:1], 60, axis=0), p1 - p0 + p0[0],
-                                    np.full(60, heading[1]))
+    # one shared start
+    ok1, reasons1 = cons.legs_valid(np.repeat(p0[:1], 60, axis=0), p1 - p0 + p0[0],
+                                    np.full(60, heading[1]), return_reasons=True, count=False)
     expect1 = [cons.leg_reason(p0[0], b, heading[1], count=False) for b in p1 - p0 + p0[0]]
     assert reasons1 == expect1
 

@@ -4,7 +4,6 @@ Duxbury crop with the Sparus II profile."""
 
 import dataclasses
 import math
-from collections import Counter
 
 import numpy as np
 import pytest
@@ -14,7 +13,7 @@ from auvmission.errors import InputError, PlanningError
 from auvmission.features.geometric import geometric_features
 from auvmission.metrics import m_k, path_points
 from auvmission.planners import templates
-from auvmission.planners.base import Termination, get_planner, planner_names
+from auvmission.planners.base import Status, Termination, get_planner, planner_names
 from auvmission.problem import SurveyProblem
 from auvmission.space import FeatureSpace
 from auvmission.vehicle import load_vehicle
@@ -95,7 +94,7 @@ def test_split_legs_keeps_the_polyline():
 
 def test_plan_uses_the_budget_inside_the_area(planned, problem):
     res = planned
-    assert res.status == "ok" and res.iterations == 400
+    assert res.status == Status.ITERATION_LIMIT and res.iterations == 400
     assert res.length_m == pytest.approx(BUDGET_M, rel=1e-9)
     assert res.length_m <= BUDGET_M + 1e-6
     ok, failures = problem.constraints.path_valid(res.path)
@@ -117,7 +116,7 @@ def test_beats_the_mean_of_random_placements(planned, problem):
     planner = get_planner("templates")
     cfg = planner._config(problem)
     corners, _ = planner._draw(problem, np.random.default_rng(123), 200, *cfg[1:])
-    scores = planner._score(problem, corners, Counter())
+    scores = planner._score(problem, corners)
     piece, corner = templates.piece_length_m(problem), templates.corner_leg_m(problem)
     cons = problem.constraints
     feasible = np.array([s for c, s in zip(corners, scores) if np.isfinite(s)

@@ -1,0 +1,144 @@
+"""The planners' toolkit: what every planner needs, written once.
+
+* **Leg validity** goes through the problem's :class:`~auvmission.constraints.Constraints`
+  (``motion_valid`` for one leg, ``legs_valid`` for many independent legs, ``leg_codes`` to probe
+  without counting); :func:`pieces_valid` checks long legs flown in pieces.
+* **Sampling** along legs: :func:`auvmission.legs.sample_legs` (re-exported) and
+  :func:`leg_features`, the whitened features along many legs in one lookup.
+* **Rewards**: :class:`AimPool`, the seeded pool of state-valid locations whose farthest-first
+  reward against everything collected so far is kept current (one
+  :class:`~auvmission.reward.NearestTracker`), and :func:`centre_distances`, the distance of
+  each k-means centre to the nearest of some features (the terms of M_K).
+* **Angles**: :func:`auvmission.legs.wrap`, :func:`~auvmission.legs.clamp_turn` and
+  :func:`planned_max_turn`, the sharpest turn a planner asks for on a leg: the constraints'
+  limit less a relative :data:`TURN_MARGIN`, so rounding never fails a planned turn.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..legs import angle_diff, clamp_turn, sample_legs, split_pieces, unit, wrap
+from ..reward import NearestTracker
+
+__all__ = ["AimPool", "TURN_MARGIN", "angle_diff", "centre_distances", "clamp_turn",
+           "leg_features", "pieces_valid", "planned_max_turn", "sample_legs", "unit", "wrap"]
+
+#: Relative margin kept from the constraints' turn limit.
+TURN_MARGIN = 1e-6
+
+
+def planned_max_turn(constraints, length_m):
+    """The sharpest heading change (radians) a planner plans at the start of a leg of
+    ``length_m``: the constraints' limit less :data:`TURN_MARGIN` of it."""
+    m = constraints.max_turn_rad(length_m) * (1.0 - TURN_MARGIN)
+    return float(m) if np.ndim(m) == 0 else m
+
+
+def pieces_valid(constraints, a, b, piece_m, heading_in=None, return_codes=False):
+    """Whether each leg ``a[i] -> b[i]``, flown in equal pieces of at most ``piece_m`` and
+    entered on ``heading_in[i]`` (NaN or None: no turn check), passes the motion checks (nothing
+    counted); with ``return_codes`` also the reason code of each leg's first failing piece."""
+    a = np.asarray(a, dtype=float).reshape(-1, 2)
+    b = np.asarray(b, dtype=float).reshape(-1, 2)
+    if len(a) == 0:
+        empty = np.zeros(0, dtype=bool)
+        return (empty, np.zeros(0, dtype=np.int64)) if return_codes else empty
+    p0, p1, leg, j = split_pieces(a, b, piece_m)
+    h = np.arctan2(b[:, 0] - a[:, 0], b[:, 1] - a[:, 1])[leg]  # collinear: no turn inside
+    first = j == 0
+    h[first] = np.nan if heading_in is None else \
+        np.broadcast_to(np.asarray(heading_in, dtype=float), (len(a),))[leg[first]]
+    codes = constraints.leg_codes(p0, p1, h)
+    bad = np.bincount(leg, weights=(codes != 0).astype(float), minlength=len(a)) > 0
+    if not return_codes:
+        return ~bad
+    leg_code = np.zeros(len(a), dtype=np.int64)
+    failing = np.flatnonzero(codes != 0)[::-1]  # the last write wins: the first failing piece
+    leg_code[leg[failing]] = codes[failing]
+    return ~bad, leg_code
+
+
+def leg_features(problem, p0s, p1s, spacing_m, include_start: bool = False):
+    """Whitened features along many legs, sampled every ``spacing_m``: ``(z (m, d), counts
+    (n,))`` with the samples that have no features dropped (``counts`` counts the kept ones)."""
+    pts, counts = sample_legs(p0s, p1s, spacing_m, include_start)
+    z = problem.features_w(pts)
+    good = np.isfinite(z).all(axis=1)
+    leg = np.repeat(np.arange(len(counts)), counts)
+    return z[good], np.bincount(leg[good], minlength=len(counts))
+
+
+def centre_distances(z, centres) -> np.ndarray:
+    """(K,) distance of each of the K ``centres`` to the nearest of the features ``z`` (m, d)
+    (inf for every centre when ``z`` is empty): the terms of M_K."""
+    z = np.asarray(z, dtype=float)
+    if len(z) == 0:
+        return np.full(len(centres), np.inf)
+    return np.sqrt(((z[:, None, :] - centres[None, :, :]) ** 2).sum(-1).min(axis=0))
+
+
+def pairwise_distances(a, b) -> np.ndarray:
+    """(len(a), len(b)) exact Euclidean distances between whitened features."""
+    return np.sqrt(((np.asarray(a)[:, None, :] - np.asarray(b)[None, :, :]) ** 2).sum(-1))
+
+
+class AimPool:
+    """A seeded pool of state-valid locations with features, and the farthest-first reward of
+    each against the features collected so far (squared, kept current by one fast
+    :class:`~auvmission.reward.NearestTracker`), from which the planners draw their aims."""
+
+    def __init__(self, xy, z):
+        self.xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        self.z = np.asarray(z, dtype=float)
+        self.tracker = NearestTracker(self.z, exact=False)
+
+    @classmethod
+    def draw(cls, problem, n: int, rng) -> "AimPool":
+        """``n`` random state-valid locations of ``problem`` (rng draws), those with features."""
+        xy = problem.random_valid_xy(int(n), rng)
+        z = problem.features_w(xy)
+        ok = np.isfinite(z).all(axis=1)
+        return cls(xy[ok], z[ok])
+
+    def __len__(self):
+        return len(self.xy)
+
+    @property
+    def d2(self) -> np.ndarray:
+        """Squared farthest-first reward of every location (inf before anything is collected)."""
+        return self.tracker.sq
+
+    def collect(self, z) -> None:
+        """Features collected: every location's reward drops to its distance to them."""
+        if len(z):
+            self.tracker.update(z)
+
+    def peek(self, z) -> np.ndarray:
+        """The squared rewards once ``z`` is collected (nothing changes)."""
+        return self.tracker.peek_sq(z) if len(z) else self.tracker.sq
+
+    def most_novel(self, idx) -> int:
+        """Of the location indices ``idx``, the one with the highest reward (first on ties)."""
+        return int(idx[int(np.argmax(self.tracker.sq[idx]))])
+
+    def headings_from(self, p) -> np.ndarray:
+        """Compass bearing from ``p`` to every location."""
+        d = self.xy - np.asarray(p, dtype=float)
+        return np.arctan2(d[:, 0], d[:, 1])
+
+
+def turn_towards_bearing(bearing: float, heading: float, max_turn: float) -> float:
+    """:func:`~auvmission.legs.clamp_turn` then :func:`~auvmission.legs.wrap`: the heading a
+    planner steers when it wants ``bearing`` after arriving on ``heading``."""
+    return wrap(clamp_turn(bearing, heading, max_turn))
+
+
+def bearings_around(want: float, n_headings: int) -> np.ndarray:
+    """``want`` and ``n_headings - 1`` others around the circle, nearest ``want`` first
+    (alternating sides)."""
+    alt = np.arange(1, n_headings) * (2 * math.pi / n_headings)
+    half = alt[: len(alt) // 2 + 1]
+    return want + np.concatenate([[0.0], np.ravel(np.column_stack([half, -half]))])
