@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from . import formats
 from .errors import ValidationFailed
 from .formats import lint
-from .io import check_output
+from .io import atomic_write, check_output
 from .mission import Mission
 from .validate import validate
 
@@ -59,7 +59,6 @@ def export_plan(plan, vehicle, bathymetry, path, fmt=None, vertical_mode=None, f
         raise ValidationFailed(
             f"the mission failed validation ({len(report.errors)} error(s)); nothing was written "
             "(use --force to write it anyway)", report=report)
-    from .io import atomic_write
 
     with atomic_write(path, overwrite) as fh:
         fh.write(text)

@@ -24,6 +24,7 @@ import numpy as np
 
 from .errors import FeatureError, InputError
 from .metrics import m_c, m_k, path_points
+from .space import FeatureSpace
 
 #: Fits at least (the issue of one noisy yardstick needs a spread).
 MIN_FITS = 5
@@ -81,7 +82,6 @@ class HeldOutFits:
         return tuple(sorted({int(self.n_centres), *self.k_sweep}))
 
     def fit(self, features) -> "HeldOutFits":
-        from .space import FeatureSpace
 
         self.seeds_ = held_out_seeds(self.seed, int(self.n_fits), tuple(self.exclude_seeds))
         self.spaces_, self.centres_ = [], []

@@ -15,7 +15,18 @@ from pathlib import Path
 
 import numpy as np
 
+from .bathymetry import Bathymetry
 from .errors import FeatureError, InputError
+from .features import encoded
+from .features.geometric import geometric_features
+from .features.raster import FeatureRaster
+from .geo import crs_to_string, parse_crs, transform_xy
+from .plan import SurveyPlan
+from .planners import Termination, default_iterations, get_planner, plan_multistart
+from .problem import SurveyProblem
+from .space import FeatureSpace
+from .synthetic import read_habitat
+from .vehicle import VehicleProfile, load_vehicle
 
 
 def cache_dir() -> Path:
@@ -46,8 +57,6 @@ def encoded_for(bathy, model=None, seed: int = 0, use_cache: bool = True):
     """Encoded features of ``bathy``: from ``model`` (an EncodedModel or a .pt path) or, when
     None, from an autoencoder trained on this raster (seeded). Trained models and computed
     features are cached (:func:`cache_dir`) and reused when the raster, grid and model match."""
-    from .features import encoded
-    from .features.raster import FeatureRaster
 
     encoded.require_torch()
     # Only a raster read from a file has a content hash to key the cache on.
@@ -84,10 +93,8 @@ def encoded_for(bathy, model=None, seed: int = 0, use_cache: bool = True):
 
 
 def _load_features(bathy, features, seed: int):
-    from .features.raster import FeatureRaster
 
     if features is None or (isinstance(features, str) and features == "geometric"):
-        from .features.geometric import geometric_features
 
         return geometric_features(bathy)
     if isinstance(features, FeatureRaster):
@@ -121,8 +128,6 @@ def _load_habitat(bathy, habitat):
             raise InputError(f"habitat labels are {habitat.shape} but the bathymetry is "
                              f"{tuple(bathy.shape)}; they must share one grid")
         return habitat.astype(np.int64)
-    from .geo import parse_crs, transform_xy
-    from .synthetic import read_habitat
 
     labels, _names, transform, crs = read_habitat(habitat)
     rows, cols = np.indices(bathy.shape)
@@ -154,10 +159,6 @@ def build_problem(bathy_path, vehicle, budget_m, features=None, area=None, value
     (lat, lon) in degrees (give at most one). ``habitat``: a label GeoTIFF or an int array on the
     grid (enables M_H).
     """
-    from .bathymetry import Bathymetry
-    from .problem import SurveyProblem
-    from .space import FeatureSpace
-    from .vehicle import VehicleProfile, load_vehicle
 
     try:
         budget_m = float(budget_m)
@@ -231,9 +232,6 @@ def run_planner(problem, name: str, iterations=None, time_limit=None, restarts: 
     ``progress(done, total)``. Neither ``iterations`` nor ``time_limit``: the planner's own
     default iterations.
     """
-    from .geo import crs_to_string
-    from .plan import SurveyPlan
-    from .planners import Termination, default_iterations, get_planner, plan_multistart
 
     params = dict(params or {})
     if iterations is None and time_limit is None:

@@ -11,8 +11,9 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .bathymetry import Bathymetry
 from .errors import InputError
-from .geo import crs_to_string, from_lonlat, parse_crs, to_lonlat
+from .geo import crs_to_string, from_lonlat, parse_crs, to_lonlat, utm_crs_for_lonlat
 from .io import atomic_write, jsonable, sha256_file
 
 
@@ -143,7 +144,6 @@ class SurveyPlan:
             wp = np.asarray(xy, dtype=float)
         else:
             # A LineString drawn elsewhere (e.g. in QGIS): project into its local UTM zone.
-            from .geo import utm_crs_for_lonlat
 
             c = parse_crs(crs) if crs else utm_crs_for_lonlat(*coords[:, :2].mean(axis=0))
             crs = crs_to_string(c)
@@ -203,7 +203,6 @@ def plan_bathymetry(plan: SurveyPlan, plan_path, bathy_path=None, values: str = 
     ``"auto"`` reads the plan's raster as the plan recorded (elevation or depth); ``crs`` names
     the CRS of a raster without one (default: the one recorded).
     """
-    from .bathymetry import Bathymetry
 
     recorded = plan.bathymetry_sha256
     if bathy_path is None:

@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import FeatureError, InputError
+from .geo import parse_crs
 from .io import atomic_path
+from .metrics import path_points
+from .reward import farthest_first
 
 
 def _plt():
@@ -89,7 +93,6 @@ KM_AXES_ABOVE_M = 2000.0
 
 def _crs_name(crs) -> str:
     try:
-        from .geo import parse_crs
 
         c = parse_crs(crs)
         epsg = c.to_epsg()
@@ -222,7 +225,6 @@ def _draw_background(ax, fig, bathy, background, clusters=None, n_clusters=None)
         cb.ax.tick_params(labelsize=8)
         return None
     if background == "clusters":
-        from .errors import InputError
 
         if clusters is None:
             raise InputError("a cluster background needs the cluster raster (clusters=...)")
@@ -240,7 +242,6 @@ def _draw_background(ax, fig, bathy, background, clusters=None, n_clusters=None)
                   norm=norm, zorder=1)
         return [( _plt().Rectangle((0, 0), 1, 1, color=colours[i]), f"cluster {i}")
                 for i in range(n)]
-    from .errors import InputError
 
     raise InputError(f"background must be 'depth' or 'clusters', not {background!r}")
 
@@ -304,7 +305,6 @@ def _features_space(problem_or_pair):
 def path_features_w(features, space, path_xy, spacing=None) -> np.ndarray:
     """Whitened features collected along a path sampled every ``spacing`` metres (default the
     cell size); samples without features are dropped."""
-    from .metrics import path_points
 
     if spacing is None:
         spacing = abs(float(features.transform.a))
@@ -323,8 +323,6 @@ def feature_distance_map(features, space, path_xy, spacing=None, max_cells: int 
     """
     from affine import Affine
 
-    from .errors import FeatureError
-    from .reward import farthest_first
 
     collected = path_features_w(features, space, path_xy, spacing)
     if len(collected) == 0:

@@ -28,8 +28,8 @@ import numpy as np
 from affine import Affine
 
 from .bathymetry import Bathymetry
-from .errors import InputError
-from .io import atomic_path
+from .errors import FeatureError, InputError
+from .io import atomic_path, check_output
 
 CLASS_NAMES = ["sand", "reef", "slope", "channel", "rubble"]
 SAND, REEF, SLOPE, CHANNEL, RUBBLE = range(5)
@@ -59,7 +59,6 @@ class SyntheticSite:
         Returns the two paths. Both are checked before anything is written, so an existing file
         without ``overwrite`` leaves nothing half-done.
         """
-        from .io import check_output
 
         folder = Path(folder)
         name = name or self.name
@@ -101,7 +100,6 @@ def read_habitat(path):
     import rasterio
     from rasterio.errors import RasterioIOError
 
-    from .errors import FeatureError
 
     p = Path(path)
     if not p.exists():

@@ -32,35 +32,23 @@ error; ``endurance``: error; ``format``: error (rules of ``FORMATS.md``); ``zero
 
 from __future__ import annotations
 
-import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from . import formats
+from .bathymetry import Bathymetry
 from .errors import InputError
+from .findings import ERROR, RULES, WARNING, Finding, Report
+from .formats import lint
 from .geo import from_lonlat, to_lonlat
 from .io import jsonable
+from .legs import n_steps
 
-ERROR = "error"
-WARNING = "warning"
-
-RULES = {
-    "seafloor_unknown": (ERROR, "seafloor unknown under the track (outside the raster or nodata)"),
-    "grounding": (ERROR, "the vehicle reaches the seafloor (altitude at or below 0)"),
-    "altitude_below_min": (ERROR, "altitude below the vehicle's minimum safe altitude"),
-    "depth_beyond_rating": (ERROR, "vehicle depth beyond its rated depth"),
-    "shallower_than_operating": (WARNING, "vehicle shallower than its minimum operating depth"),
-    "rise_too_steep": (ERROR, "profile rises more steeply than the vehicle can climb"),
-    "descent_too_steep": (ERROR, "profile descends more steeply than the vehicle can dive"),
-    "turn": (WARNING, "turn the vehicle cannot make within the waypoint tolerance"),
-    "leg_too_long": (ERROR, "leg longer than the vehicle's software accepts"),
-    "endurance": (ERROR, "mission beyond the vehicle's endurance less its reserve"),
-    "format": (ERROR, "file breaks a rule the vehicle's software enforces"),
-    "zero_length_leg": (WARNING, "zero-length leg"),
-    "duplicate_waypoint": (WARNING, "duplicate waypoint"),
-}
+__all__ = ["ERROR", "RULES", "WARNING", "Finding", "Profile", "Report", "bathymetry_for_mission",
+           "validate", "validate_file"]
 
 #: Legs and waypoints closer than this are duplicates / zero length (metres).
 ZERO_LENGTH_M = 0.01
@@ -72,25 +60,6 @@ INCLINE_BASELINE_CELLS = 2.0
 #: exactly at a limit reads back a few micrometres longer or a few millionths of a percent
 #: steeper; that is not a finding.
 INCLINE_TOLERANCE_PCT = 0.01
-
-
-@dataclass
-class Finding:
-    rule: str
-    severity: str
-    message: str
-    measured: float | None = None
-    limit: float | None = None
-    waypoint: int | None = None  # index of the waypoint the leg ends at (or the waypoint itself)
-    lat: float | None = None
-    lon: float | None = None
-    easting: float | None = None
-    northing: float | None = None
-    along_track_m: float | None = None
-    end_along_track_m: float | None = None
-
-    def to_dict(self):
-        return {k: jsonable(v) for k, v in asdict(self).items()}
 
 
 @dataclass
@@ -106,80 +75,8 @@ class Profile:
     leg: np.ndarray  # index of the waypoint each sample's leg ends at
 
 
-@dataclass
-class Report:
-    findings: list
-    totals: dict
-    mission_name: str = ""
-    vehicle: str = ""
-    source: str | None = None
-    profile: Profile | None = field(default=None, repr=False)
-
-    @property
-    def errors(self):
-        return [f for f in self.findings if f.severity == ERROR]
-
-    @property
-    def warnings(self):
-        return [f for f in self.findings if f.severity == WARNING]
-
-    @property
-    def passed(self) -> bool:
-        return not self.errors
-
-    @property
-    def verdict(self) -> str:
-        return "PASS" if self.passed else "FAIL"
-
-    def rules_fired(self) -> set:
-        return {f.rule for f in self.findings}
-
-    def to_dict(self) -> dict:
-        return {
-            "verdict": self.verdict,
-            "mission": self.mission_name,
-            "vehicle": self.vehicle,
-            "source": self.source,
-            "errors": len(self.errors),
-            "warnings": len(self.warnings),
-            "totals": {k: jsonable(v) for k, v in self.totals.items()},
-            "findings": [f.to_dict() for f in self.findings],
-        }
-
-    def to_json(self) -> str:
-        return json.dumps(self.to_dict(), indent=1)
-
-    def to_text(self) -> str:
-        lines = [f"{self.verdict}: {len(self.errors)} error(s), {len(self.warnings)} warning(s)"
-                 f" - {self.mission_name or 'mission'} for {self.vehicle}"]
-        if self.findings:
-            hdr = f"{'severity':8} {'rule':26} {'wp':>4} {'along m':>9} {'lat':>12} {'lon':>13}  detail"
-            lines += ["", hdr, "-" * len(hdr)]
-            for f in self.findings:
-                wp = "" if f.waypoint is None else str(f.waypoint)
-                at = "" if f.along_track_m is None else f"{f.along_track_m:9.1f}"
-                lat = "" if f.lat is None else f"{f.lat:12.7f}"
-                lon = "" if f.lon is None else f"{f.lon:13.7f}"
-                lines.append(f"{f.severity:8} {f.rule:26} {wp:>4} {at:>9} {lat:>12} {lon:>13}  "
-                             f"{f.message}")
-        t = self.totals
-        lines += [
-            "",
-            f"distance {t['distance_m']:.0f} m, duration {t['duration_s'] / 60:.1f} min, "
-            f"endurance used {t['endurance_used_pct']:.1f} %",
-            f"minimum altitude {_fmt(t['min_altitude_m'])} m at {_fmt(t['min_altitude_along_m'], 0)} m "
-            f"along track, maximum depth {_fmt(t['max_depth_m'])} m",
-            f"maximum rise {_fmt(t['max_rise_pct'])} %, maximum descent {_fmt(t['max_descent_pct'])} %",
-        ]
-        return "\n".join(lines)
-
-
 def _pos(v) -> bool:
     return v is not None and math.isfinite(v) and v > 0
-
-
-def _fmt(v, nd=1):
-    return "n/a" if v is None or not np.isfinite(v) else f"{v:.{nd}f}"
 
 
 # ---------------------------------------------------------------------------- replay
@@ -330,9 +227,6 @@ def validate_file(path, bathymetry, vehicle, fmt=None, mission=None) -> Report:
     """Read any supported mission file, lint it against the format rules, and replay it.
 
     ``mission`` is the file already read (to avoid reading it twice)."""
-    from . import formats
-    from .formats import lint
-
     p = Path(path)
     if mission is None:
         mission = formats.read(p, fmt=fmt)
@@ -465,7 +359,7 @@ def _sample(pieces, leg_of, spacing):
         if pc[0] == "line":
             _, p0, p1, _ = pc
             L = float(np.hypot(*(p1 - p0)))
-            n = max(int(math.ceil(L / spacing)), 1)
+            n = int(n_steps(L, spacing))
             t = np.arange(n + 1) / n
             px = p0[0] + t * (p1[0] - p0[0])
             py = p0[1] + t * (p1[1] - p0[1])
@@ -473,7 +367,7 @@ def _sample(pieces, leg_of, spacing):
         else:
             _, c, r, a0, da, _ = pc
             L = abs(da) * r
-            n = max(int(math.ceil(L / spacing)), 1)
+            n = int(n_steps(L, spacing))
             t = np.arange(n + 1) / n
             ang = a0 + t * da
             px = c[0] + r * np.cos(ang)
@@ -642,7 +536,6 @@ def bathymetry_for_mission(mission, path, values="auto", crs=None, margin_m=500.
     A mission the raster does not cover at all, or one in the other hemisphere, is an
     InputError that says so.
     """
-    from .bathymetry import Bathymetry
 
     ll = mission.lonlat()
     lon0, lat0 = float(ll[:, 0].min()), float(ll[:, 1].min())

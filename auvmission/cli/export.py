@@ -7,7 +7,12 @@ import sys
 import click
 
 from .common import (
-    area_option, crs_option, echo_warnings, handle_errors, overwrite_option, values_option,
+    area_option,
+    crs_option,
+    echo_warnings,
+    handle_errors,
+    overwrite_option,
+    values_option,
     vehicle_option,
 )
 

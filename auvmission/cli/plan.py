@@ -5,7 +5,12 @@ from __future__ import annotations
 import click
 
 from .common import (
-    area_option, crs_option, echo_warnings, handle_errors, overwrite_option, values_option,
+    area_option,
+    crs_option,
+    echo_warnings,
+    handle_errors,
+    overwrite_option,
+    values_option,
     vehicle_option,
 )
 

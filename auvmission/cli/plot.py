@@ -7,7 +7,13 @@ from pathlib import Path
 import click
 
 from ..plan import SurveyPlan, is_survey_plan, plan_bathymetry
-from .common import crs_option, echo_warnings, handle_errors, overwrite_option, values_option
+from .common import (
+    crs_option,
+    echo_warnings,
+    handle_errors,
+    overwrite_option,
+    values_option,
+)
 
 #: Rasters with more cells than this are read only around the path (plus a margin).
 FULL_RASTER_MAX_CELLS = 4_000_000

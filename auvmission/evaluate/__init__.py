@@ -10,10 +10,21 @@ baseline L_B, as in the paper's Tables 1 and 2, and the paper's distance-budget 
 
 from .records import BASELINE, BaselineRecord, RunRecord, TransectRecord
 from .results import (
-    FIGURES, HELD_OUT_ROWS, SUMMARY_KEYS, TABLE_ROWS, EvaluationResult, check_results_folder,
+    FIGURES,
+    HELD_OUT_ROWS,
+    SUMMARY_KEYS,
+    TABLE_ROWS,
+    EvaluationResult,
+    check_results_folder,
 )
 from .runner import (
-    PAPER_BUDGETS, ProblemSpec, Task, evaluate, machine_info, run_seed, transect_seed,
+    PAPER_BUDGETS,
+    ProblemSpec,
+    Task,
+    evaluate,
+    machine_info,
+    run_seed,
+    transect_seed,
     with_budget,
 )
 from .sweep import BudgetSweepResult, budget_sweep

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
+from .. import __version__, plot
 from ..errors import InputError, OutputExistsError
 from ..io import atomic_write, jsonable
 from .records import BASELINE, BaselineRecord, RunRecord
@@ -321,7 +321,6 @@ class EvaluationResult:
 
     def write_figures(self, folder, overwrite=False, which=FIGURES,
                       tsne_points: int | None = None) -> list:
-        from .. import plot
 
         if self.problem is None:
             raise InputError("figures need the problem the evaluation ran on (not saved in "

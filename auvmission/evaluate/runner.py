@@ -30,7 +30,17 @@ from .. import __version__
 from ..errors import AuvMissionError, InputError
 from ..heldout import DEFAULT_K, DEFAULT_K_SWEEP, MIN_FITS, HeldOutFits, held_out_fits
 from ..io import jsonable
-from .records import BASELINE, METRIC_KEYS, BaselineRecord, RunRecord, TransectRecord, path_records
+from ..pipeline import build_problem, run_planner
+from ..planners import Termination, default_iterations, get_planner, planner_names
+from ..planners.transects import random_transects
+from .records import (
+    BASELINE,
+    METRIC_KEYS,
+    BaselineRecord,
+    RunRecord,
+    TransectRecord,
+    path_records,
+)
 from .results import EvaluationResult
 
 #: The paper's budgets (m).
@@ -68,7 +78,6 @@ class ProblemSpec:
     seed: int = 0
 
     def build(self, **override):
-        from ..pipeline import build_problem
 
         kw = dataclasses.asdict(self)
         kw.update(override)
@@ -163,7 +172,6 @@ def run_task(task: Task, problem):
     t0 = time.perf_counter()
     if task.is_baseline:
         return _baseline(task, problem, t0)
-    from ..pipeline import run_planner
 
     rec = RunRecord(planner=task.planner, run=task.run, seed=task.seed,
                     params=dict(task.params), iterations_limit=task.iterations,
@@ -187,7 +195,6 @@ def run_task(task: Task, problem):
 
 
 def _baseline(task: Task, problem, t0):
-    from ..planners.transects import random_transects
 
     rec = BaselineRecord(seed=task.seed, n_requested=task.n_transects)
     try:
@@ -288,7 +295,6 @@ def execute(problem, tasks, jobs, progress, desc="evaluating") -> list:
 # ---------------------------------------------------------------------------------------------
 
 def check_planners(planners, params):
-    from ..planners import get_planner, planner_names
 
     if isinstance(planners, str):
         planners = [p.strip() for p in planners.split(",") if p.strip()]
@@ -333,7 +339,6 @@ def evaluate(problem, planners, runs: int = 10, iterations: int | None = None,
     the ``k_sweep``), a fitted :class:`~auvmission.heldout.HeldOutFits` (shared, e.g. by the
     budgets of a sweep) or False (in-sample metrics only).
     """
-    from ..planners import Termination, default_iterations
 
     t_start = time.perf_counter()
     runs = int(runs)

@@ -9,14 +9,20 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from .. import __version__
+from .. import __version__, plot
 from ..errors import AuvMissionError, InputError
 from ..heldout import DEFAULT_K, DEFAULT_K_SWEEP, MIN_FITS, held_out_fits
 from ..io import atomic_write, jsonable
 from .records import BASELINE
 from .results import HELD_OUT_ROWS, TABLE_ROWS, check_folder, markdown_table
 from .runner import (
-    PAPER_BUDGETS, ProblemSpec, as_problem, check_planners, evaluate, machine_info, with_budget,
+    PAPER_BUDGETS,
+    ProblemSpec,
+    as_problem,
+    check_planners,
+    evaluate,
+    machine_info,
+    with_budget,
 )
 
 
@@ -99,7 +105,6 @@ class BudgetSweepResult:
     def save(self, folder, overwrite: bool = False, figures=True) -> list:
         """``sweep.json``, ``sweep.md``, ``budget_sweep.png`` and one ``budget_<b>m/`` folder
         per budget (its results and path maps)."""
-        from .. import plot
 
         folder = Path(folder)
         outputs = [folder / "sweep.json", folder / "sweep.md"]

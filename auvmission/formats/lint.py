@@ -12,6 +12,8 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
+from ..findings import ERROR, Finding
+
 M = mavutil.mavlink
 
 #: Commands ArduSub runs in AUTO (FORMATS.md). NAV_TAKEOFF is accepted but silently skipped.
@@ -45,8 +47,6 @@ COLA2_PARK_TAGS = tuple(t for t in COLA2_GOTO_TAGS if t != "tolerance_xy") + (
 
 
 def _finding(message, waypoint=None):
-    from ..validate import ERROR, Finding
-
     return Finding("format", ERROR, message, waypoint=waypoint)
 
 

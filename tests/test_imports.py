@@ -1,0 +1,95 @@
+"""The package's import structure: no cycle between its modules, and no import of the package's
+own modules hidden inside a function (such imports only dodge cycles). Third-party imports
+inside functions are allowed: optional extras (torch) and heavy libraries the CLI should not pay
+for at start-up."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PKG = Path(__file__).resolve().parent.parent / "auvmission"
+
+
+def _modules() -> dict:
+    out = {}
+    for p in PKG.rglob("*.py"):
+        parts = p.relative_to(PKG.parent).with_suffix("").parts
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        out[name] = p
+    return out
+
+
+MODULES = _modules()
+
+
+def _targets(mod: str, node) -> list:
+    """The package modules an import statement in ``mod`` imports."""
+    is_pkg = MODULES[mod].name == "__init__.py"
+    if isinstance(node, ast.Import):
+        names = [a.name for a in node.names]
+    elif node.level:
+        base = mod.split(".") if is_pkg else mod.split(".")[:-1]
+        base = base[:len(base) - (node.level - 1)]
+        pkg = ".".join(base + ([node.module] if node.module else []))
+        names = [f"{pkg}.{a.name}" if f"{pkg}.{a.name}" in MODULES else pkg for a in node.names]
+    else:
+        names = [f"{node.module}.{a.name}" if f"{node.module}.{a.name}" in MODULES
+                 else node.module for a in node.names]
+    return [n for n in names if n in MODULES]
+
+
+def _imports(mod: str):
+    """(module-level targets, [(function, target), ...] of imports inside functions)."""
+    tree = ast.parse(MODULES[mod].read_text())
+    top, inner = set(), []
+
+    def visit(node, func):
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                visit(child, child.name)
+            elif isinstance(child, (ast.Import, ast.ImportFrom)):
+                for t in _targets(mod, child):
+                    if func is None:
+                        top.add(t)
+                    else:
+                        inner.append((func, t))
+            else:
+                visit(child, func)
+
+    visit(tree, None)
+    return top, inner
+
+
+def test_no_import_cycle():
+    graph = {m: _imports(m)[0] - {m} for m in MODULES}
+    # a package's __init__ importing its own submodules is not a cycle through the package
+    state, stack = {}, []
+
+    def dfs(m):
+        state[m] = "open"
+        stack.append(m)
+        for t in sorted(graph[m]):
+            if t.startswith(m + "."):
+                continue
+            if state.get(t) == "open":
+                cycle = stack[stack.index(t):] + [t]
+                raise AssertionError("import cycle: " + " -> ".join(cycle))
+            if t not in state:
+                dfs(t)
+        stack.pop()
+        state[m] = "done"
+
+    for m in sorted(graph):
+        if m not in state:
+            dfs(m)
+
+
+def test_no_package_import_hidden_in_a_function():
+    hidden = []
+    for m in sorted(MODULES):
+        if m.startswith("auvmission.cli"):
+            continue  # commands import the library lazily for start-up time
+        for func, target in _imports(m)[1]:
+            hidden.append(f"{m}.{func} imports {target}")
+    assert hidden == []
