@@ -291,30 +291,31 @@ class Bathymetry:
     def lookup(self, x, y):
         """Bilinear depth at points and the (row, col) of the cell containing each, in one pass:
         ``(depth, row, col)`` as :meth:`depth_at` and :meth:`cell_index` give them (1-d arrays;
-        a row and column of -1 off the raster)."""
+        a row and column of -1 off the raster). Written for few numpy calls: the planners call
+        it for every leg they check."""
         t = self.transform
         nr, nc = self.rows, self.cols
-        col = np.ravel((np.asarray(x, dtype=float) - t.c) / t.a - 0.5)
-        row = np.ravel((np.asarray(y, dtype=float) - t.f) / t.e - 0.5)
-        # the containing cell (centres at integers)
-        r_cell = np.floor(row + 0.5)
-        c_cell = np.floor(col + 0.5)
-        off = ~((r_cell >= 0) & (r_cell < nr) & (c_cell >= 0) & (c_cell < nc))
-        r_cell = np.where(off, -1, r_cell).astype(np.int64)
-        c_cell = np.where(off, -1, c_cell).astype(np.int64)
+        # fractional (row, col) with cell centres at integers, both in one (2, n) array
+        rc = np.stack([np.ravel(np.asarray(y, dtype=float)), np.ravel(np.asarray(x, dtype=float))])
+        rc -= np.array([[t.f], [t.c]])
+        rc /= np.array([[t.e], [t.a]])
+        rc -= 0.5
+        hi = np.array([[nr - 1.0], [nc - 1.0]])
+        # the containing cell
+        cell = np.floor(rc + 0.5)
+        off = ~((cell >= 0) & (cell <= hi)).all(axis=0)
+        cell[:, off] = -1
+        cell = cell.astype(np.int64)
         # bilinear between the four centres around each point (fmax/fmin send NaN to 0)
         eps = 1e-9
-        inside = (row >= -eps) & (row <= nr - 1 + eps) & (col >= -eps) & (col <= nc - 1 + eps)
-        r = np.fmin(np.fmax(row, 0.0), nr - 1.0)
-        c = np.fmin(np.fmax(col, 0.0), nc - 1.0)
-        r0 = np.minimum(np.floor(r), nr - 2.0)
-        c0 = np.minimum(np.floor(c), nc - 2.0)
-        fr = r - r0
-        fc = c - c0
-        gr, gc = 1 - fr, 1 - fc
-        w = np.stack([gr * gc, gr * fc, fr * gc, fr * fc])
-        i00 = (r0 * nc + c0).astype(np.int64)
-        idx = np.stack([i00, i00 + 1, i00 + nc, i00 + nc + 1])
+        inside = ((rc >= -eps) & (rc <= hi + eps)).all(axis=0)
+        c = np.fmin(np.fmax(rc, 0.0), hi)
+        c0 = np.minimum(np.floor(c), hi - 1.0)
+        f = c - c0
+        g = 1 - f
+        w = np.stack([g[0] * g[1], g[0] * f[1], f[0] * g[1], f[0] * f[1]])
+        i00 = (c0[0] * nc + c0[1]).astype(np.int64)
+        idx = i00 + np.array([[0], [1], [nc], [nc + 1]])
         filled, bad = self._filled()
         # A weight of exactly zero must not let an invalid neighbour poison an exact lookup.
         use = w > 1e-12
@@ -322,7 +323,7 @@ class Bathymetry:
         out = ((wz[0] + wz[1]) + wz[2]) + wz[3]
         invalid = ~inside | (use & bad[idx]).any(axis=0)
         out[invalid] = np.nan
-        return out, r_cell, c_cell
+        return out, cell[0], cell[1]
 
     def depth_at(self, x, y):
         """Bilinear depth between cell centres; NaN outside or next to an invalid cell."""

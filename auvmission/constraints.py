@@ -80,6 +80,18 @@ _REASON_OF = np.array([None, *REASONS], dtype=object)
 
 _EPS = 1e-9
 _MAX_CHUNK_SAMPLES = 400_000  # samples held at once when checking many legs
+_FRACTIONS = {}
+
+
+def _fractions(n: int) -> np.ndarray:
+    """``arange(n) / (n - 1)``, cached (read-only): the sample positions along a leg."""
+    t = _FRACTIONS.get(n)
+    if t is None:
+        t = np.arange(n) / (n - 1)
+        t.flags.writeable = False
+        if len(_FRACTIONS) < 4096:
+            _FRACTIONS[n] = t
+    return t
 
 
 class Constraints:
@@ -266,29 +278,34 @@ class Constraints:
         return REASONS[reason - 1]
 
     def _leg_code(self, p0, p1, heading_in):
-        code, _ = self._state_codes(p1[:1], p1[1:])
-        if code[0] != _OK:
-            return int(code[0])
         dx, dy = p1[0] - p0[0], p1[1] - p0[1]
         length = float(np.hypot(dx, dy))
+        early = _OK
         if length > self.max_leg_length_m + _EPS:
-            return _LONG
-        if heading_in is not None and np.isfinite(heading_in) and length > 0:
+            early = _LONG
+        elif heading_in is not None and np.isfinite(heading_in) and length > 0:
             turn = float(angle_diff(np.arctan2(dx, dy), heading_in))
             if turn > float(self.max_turn_rad(length)) + _EPS:
-                return _TURN
-        n = int(n_steps(length, self.sample_spacing_m)) + 1
-        t = np.arange(n) / (n - 1)
+                early = _TURN
+        if early != _OK:  # the end still comes first
+            code, _ = self._state_codes(p1[:1], p1[1:])
+            return int(code[0]) if code[0] != _OK else early
+        n = max(math.ceil(length / self.sample_spacing_m), 1) + 1
+        t = _fractions(n)
         x = p0[0] + t * dx
         y = p0[1] + t * dy
+        x[-1], y[-1] = p1[0], p1[1]  # exactly the end
         codes, depth = self._state_codes(x, y)
+        if codes[-1] != _OK:
+            return int(codes[-1])
         bad = np.flatnonzero(codes != _OK)
         if bad.size:
             return int(codes[bad[0]])
         if length <= 0:
             return _OK
         s = t * length
-        k = int(min(self._k_samples(length / (n - 1)), n - 1))
+        step = length / (n - 1)
+        k = min(max(round(self.slope_window_m / step), 1) if step > 0 else 1, n - 1)
         slope = (depth[k:] - depth[:-k]) / (s[k:] - s[:-k])
         viol = np.where(-slope > self.max_rise + _EPS, _RISE,
                         np.where(slope > self.max_descent + _EPS, _DESC, _OK))
@@ -369,23 +386,21 @@ class Constraints:
 
     def _check_legs(self, p0s, p1s, h_in):
         """Reason code (0 = valid) per leg p0s[i] -> p1s[i] entered on heading h_in[i] (NaN: no
-        turn check); all numpy, chunked over legs."""
-        # 1. end state
-        codes, _ = self._state_codes(p1s[:, 0], p1s[:, 1])
-        codes = codes.astype(np.int8)
+        turn check); all numpy, chunked over legs. The reasons are those of the order in the
+        module notes (the end first); the end is looked up with the samples, in one pass, except
+        for legs that fail the length or turn check (their samples are not needed)."""
+        codes = np.zeros(len(p1s), dtype=np.int8)
         d = p1s - p0s
         lengths = np.hypot(d[:, 0], d[:, 1])
-        # 2. leg length
-        alive = codes == _OK
-        codes[alive & (lengths > self.max_leg_length_m + _EPS)] = _LONG
-        # 3. turn at the start
-        alive = codes == _OK
+        too_long = lengths > self.max_leg_length_m + _EPS
         with np.errstate(invalid="ignore"):
             turn = angle_diff(np.arctan2(d[:, 0], d[:, 1]), h_in)
             too_sharp = np.isfinite(h_in) & (lengths > 0) & (turn > self.max_turn_rad(lengths) + _EPS)
-        codes[alive & too_sharp] = _TURN
-        # 4-5. along the leg
-        todo = np.flatnonzero(codes == _OK)
+        early = np.flatnonzero(too_long | too_sharp)
+        if early.size:
+            ends, _ = self._state_codes(p1s[early, 0], p1s[early, 1])
+            codes[early] = np.where(ends != _OK, ends, np.where(too_long[early], _LONG, _TURN))
+        todo = np.flatnonzero(~(too_long | too_sharp))
         if todo.size == 0:
             return codes
         n_samp = n_steps(lengths[todo], self.sample_spacing_m) + 1
@@ -398,37 +413,54 @@ class Constraints:
             padded = n_sorted[start:] * np.arange(1, len(order) - start + 1)
             stop = start + max(1, int(np.searchsorted(padded, _MAX_CHUNK_SAMPLES, side="right")))
             legs = order[start:stop]
-            codes[legs] = self._along(p0s[legs], d[legs], lengths[legs], n_sorted[start:stop])
+            codes[legs] = self._along(p0s[legs], p1s[legs], lengths[legs], n_sorted[start:stop])
             start = stop
         return codes
 
-    def _along(self, p0s, d, lengths, n_samp):
-        """Codes for legs that passed the end, length and turn checks: samples and slopes."""
+    def _along(self, p0s, p1s, lengths, n_samp):
+        """Codes for legs that passed the length and turn checks: the end, then the samples,
+        then the slopes. Samples run from the start to exactly the end (padded samples repeat
+        the end)."""
         m = int(n_samp.max())
         last = (n_samp - 1)[:, None]
         i = np.arange(m)[None, :]
-        t = np.minimum(i, last) / last  # padded samples repeat the leg's end
-        x = p0s[:, :1] + t * d[:, :1]
-        y = p0s[:, 1:] + t * d[:, 1:]
+        t = np.minimum(i, last) / last
+        at_end = i >= last
+        d = p1s - p0s
+        x = np.where(at_end, p1s[:, :1], p0s[:, :1] + t * d[:, :1])
+        y = np.where(at_end, p1s[:, 1:], p0s[:, 1:] + t * d[:, 1:])
         scodes, depth = self._state_codes(x, y)
+        rows = np.arange(len(p0s))
+        end = scodes[rows, last[:, 0]]
         bad = scodes != _OK
         has_bad = bad.any(axis=1)
         first = np.argmax(bad, axis=1)
-        out = np.where(has_bad, scodes[np.arange(len(first)), first], _OK).astype(np.int8)
+        out = np.where(end != _OK, end,
+                       np.where(has_bad, scodes[rows, first], _OK)).astype(np.int8)
         # slopes over a baseline of about one cell
         s = t * lengths[:, None]
-        k = np.minimum(self._k_samples(lengths / (n_samp - 1)), n_samp - 1)[:, None]
-        j = i + k
-        pair = (j <= last) & (lengths[:, None] > 0)
-        jc = np.minimum(j, m - 1)
-        dz = np.take_along_axis(depth, jc, axis=1) - depth
-        ds = np.take_along_axis(s, jc, axis=1) - s
-        with np.errstate(divide="ignore", invalid="ignore"):
-            slope = np.where(pair, dz / np.where(pair, ds, 1.0), 0.0)
-        viol = np.where(-slope > self.max_rise + _EPS, _RISE,
-                        np.where(slope > self.max_descent + _EPS, _DESC, _OK))
-        viol = np.where(pair, viol, _OK)
+        k = np.minimum(self._k_samples(lengths / (n_samp - 1)), n_samp - 1)
+        if (n_samp == m).all() and (k == k[0]).all() and (lengths > 0).all():
+            # one length and baseline for the block (legs of one step): plain slices
+            kk = int(k[0])
+            dz = depth[:, kk:] - depth[:, :-kk]
+            ds = s[:, kk:] - s[:, :-kk]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                slope = dz / ds
+            viol = np.where(-slope > self.max_rise + _EPS, _RISE,
+                            np.where(slope > self.max_descent + _EPS, _DESC, _OK))
+        else:
+            j = i + k[:, None]
+            pair = (j <= last) & (lengths[:, None] > 0)
+            jc = np.minimum(j, m - 1)
+            dz = np.take_along_axis(depth, jc, axis=1) - depth
+            ds = np.take_along_axis(s, jc, axis=1) - s
+            with np.errstate(divide="ignore", invalid="ignore"):
+                slope = np.where(pair, dz / np.where(pair, ds, 1.0), 0.0)
+            viol = np.where(-slope > self.max_rise + _EPS, _RISE,
+                            np.where(slope > self.max_descent + _EPS, _DESC, _OK))
+            viol = np.where(pair, viol, _OK)
         vbad = viol != _OK
         vfirst = np.argmax(vbad, axis=1)
-        vcode = np.where(vbad.any(axis=1), viol[np.arange(len(vfirst)), vfirst], _OK)
-        return np.where(has_bad, out, vcode).astype(np.int8)
+        vcode = np.where(vbad.any(axis=1), viol[rows, vfirst], _OK)
+        return np.where(has_bad | (end != _OK), out, vcode).astype(np.int8)

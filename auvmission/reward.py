@@ -167,12 +167,16 @@ class NearestTracker:
         """The distances an :meth:`update` with these features would give (nothing changes)."""
         return np.sqrt(np.maximum(self.peek_sq(new_collected_w), 0.0))
 
-    def update(self, new_collected_w) -> np.ndarray:
-        """Add features to the collected set; returns the updated distances."""
+    def add(self, new_collected_w) -> None:
+        """Add features to the collected set (the planners' call: nothing is returned)."""
         new = as_features(new_collected_w, "collected")
         if new.shape[0]:
             np.minimum(self.sq, self._new_sq(new), out=self.sq)
             self.n_collected += new.shape[0]
+
+    def update(self, new_collected_w) -> np.ndarray:
+        """Add features to the collected set; returns the updated distances."""
+        self.add(new_collected_w)
         return self.distances
 
     def set_sq(self, sq) -> None:

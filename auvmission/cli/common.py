@@ -30,6 +30,22 @@ def handle_errors(func):
     return wrapper
 
 
+class PlannerCommand(click.Command):
+    """A command whose ``--help`` ends with every planner's declared parameters (for
+    ``--param``), read from the planners themselves when the help is shown."""
+
+    def format_epilog(self, ctx, formatter):
+        super().format_epilog(ctx, formatter)
+        from ..planners.base import describe_parameters
+
+        with formatter.section("Planner parameters (--param KEY=VALUE)"):
+            for line in describe_parameters().splitlines():
+                if line.startswith("  "):  # a parameter: kept on one line, indented
+                    formatter.write(f"    {line.strip()}\n")
+                else:
+                    formatter.write_text(line)
+
+
 def echo_warnings(warnings) -> None:
     """Print each warning as one ``warning:`` line on stderr."""
     for w in warnings or ():

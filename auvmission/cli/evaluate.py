@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from .common import (
+    PlannerCommand,
     area_option,
     crs_option,
     echo_warnings,
@@ -47,7 +48,7 @@ def _numbers(text, flag, kind=float, example="1000,2500,5000,10000"):
     return vals
 
 
-@click.command("evaluate")
+@click.command("evaluate", cls=PlannerCommand)
 @click.argument("bathy", type=click.Path(dir_okay=False))
 @vehicle_option()
 @click.option("--budget", type=float, default=None,

@@ -7,6 +7,7 @@ import sys
 import click
 
 from .common import (
+    PlannerCommand,
     area_option,
     crs_option,
     echo_warnings,
@@ -17,7 +18,7 @@ from .common import (
 )
 
 
-@click.command("export")
+@click.command("export", cls=PlannerCommand)
 @click.argument("source", type=click.Path(dir_okay=False))
 @vehicle_option(required=True)
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),

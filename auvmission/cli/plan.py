@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from .common import (
+    PlannerCommand,
     area_option,
     crs_option,
     echo_warnings,
@@ -28,7 +29,7 @@ def _pair(text, what):
     return vals
 
 
-@click.command("plan")
+@click.command("plan", cls=PlannerCommand)
 @click.argument("bathy", type=click.Path(dir_okay=False))
 @vehicle_option()
 @click.option("--budget", type=float, required=True,

@@ -114,7 +114,7 @@ class AimPool:
     def collect(self, z) -> None:
         """Features collected: every location's reward drops to its distance to them."""
         if len(z):
-            self.tracker.update(z)
+            self.tracker.add(z)
 
     def peek(self, z) -> np.ndarray:
         """The squared rewards once ``z`` is collected (nothing changes)."""

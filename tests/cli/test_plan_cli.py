@@ -70,3 +70,21 @@ def test_bad_input_exits_2_with_one_line(site_files, tmp_path, extra, needle):
 def test_missing_raster(tmp_path):
     res = _run([tmp_path / "none.tif", "--budget", 400, "-o", tmp_path / "p.geojson"])
     assert res.exit_code == 2 and "no such file" in res.output
+
+
+def test_help_lists_every_planner_parameter():
+    res = CliRunner().invoke(cli, ["plan", "--help"])
+    assert res.exit_code == 0
+    out = res.output
+    assert "Planner parameters (--param KEY=VALUE)" in out
+    for needle in ("k_nearest: nearest tree nodes", "whole number in [1, inf), default 50",
+                   "c_uct:", "shapes:", "one of gain, value, rate", "time_limit_s:"):
+        assert needle in out, needle
+
+
+def test_a_parameter_out_of_its_range_names_the_declaration(site_files, tmp_path):
+    bathy, _ = site_files
+    res = _run([bathy, "--budget", 400, "--iterations", 10, "--param", "k_nearest=0",
+                "-o", tmp_path / "p.geojson"])
+    assert res.exit_code == 2
+    assert "rrt: k_nearest = 0: it takes a whole number in [1, inf), default 50" in res.output
