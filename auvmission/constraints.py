@@ -9,7 +9,17 @@ State validity of a point (x, y):
   the raster is always outside) -> else ``"outside_area"``;
 * on valid bathymetry: the bilinear depth is finite -> else ``"no_bathymetry"`` (land, nodata);
 * seafloor depth >= ``survey_altitude_m + min_operating_depth_m`` -> else ``"too_shallow"``;
-* vehicle depth (seafloor depth - ``survey_altitude_m``) <= ``max_depth_m`` -> else ``"too_deep"``.
+* vehicle depth (seafloor depth - ``survey_altitude_m``) <= ``max_depth_m`` -> else ``"too_deep"``;
+* with a field geometry (:mod:`auvmission.field`: operating area, no-go zones): a clearance of at
+  least ``zone_margin_m`` (default the waypoint tolerance, which bounds how far a turn arc strays
+  from its corner) plus the drift radius -> else ``"in_no_go_zone"``;
+* with navigation drift (the vehicle's ``nav_drift_pct`` and ``initial_position_error_m``): the
+  seafloor within the drift radius ``r(s)`` (``s`` the distance flown from launch) is known, deep
+  enough and not too deep (:class:`auvmission.corridor.Corridor`) -> else ``"drift"``.
+
+Distances flown: every check takes ``along_m``, the distance flown before the point or leg (the
+drift radius of a leg is the one at its end); a check that does not give it uses
+``along_default_m`` (the problem sets the budget: never less cautious).
 
 Motion validity of a leg p0 -> p1 flown after arriving at p0 with heading ``heading_in``, checked
 in this order (the first failure is the reason counted):
@@ -25,7 +35,9 @@ in this order (the first failure is the reason counted):
    vehicle's waypoint tolerance ``t``. So ``a <= 2 min(atan(L / 2r), acos(r / (r + t)))``.
    No heading (the first leg) means no turn check;
 4. samples along the leg every ``sample_spacing_m`` (default and maximum: half a cell), both ends
-   included, are all state-valid (the first failing sample's reason is counted);
+   included, are all state-valid (the first failing sample's reason is counted); the leg keeps
+   its clearance from the zones and the area's boundary along its whole length (a rasterised
+   clearance as a pre-filter; shapely's exact distance wherever it could fail);
 5. along-track rise and descent. The vehicle follows the terrain at the survey altitude, so its
    depth profile is the seafloor depth minus the survey altitude and its slope is the seafloor's
    slope along the leg. Bilinear interpolation makes the slope between adjacent sub-cell samples
@@ -54,7 +66,9 @@ from collections import Counter
 
 import numpy as np
 
+from .corridor import Corridor
 from .errors import InputError
+from .field import Drift
 from .legs import angle_diff, heading_of, incoming_headings, n_steps
 from .vehicle import VehicleProfile, load_vehicle
 
@@ -73,9 +87,12 @@ REASONS = (
     "turn",
     "rise",
     "descent",
+    "in_no_go_zone",
+    "drift",
 )
 _OK = 0
-_OUT, _NOB, _SHALLOW, _DEEP, _LONG, _TURN, _RISE, _DESC = range(1, len(REASONS) + 1)
+(_OUT, _NOB, _SHALLOW, _DEEP, _LONG, _TURN, _RISE, _DESC, _ZONE,
+ _DRIFT) = range(1, len(REASONS) + 1)
 _REASON_OF = np.array([None, *REASONS], dtype=object)
 
 _EPS = 1e-9
@@ -106,7 +123,8 @@ class Constraints:
     """
 
     def __init__(self, bathymetry, vehicle, area_mask=None, sample_spacing_m=None,
-                 incline_margin: float | None = None):
+                 incline_margin: float | None = None, field=None, drift=None,
+                 zone_margin_m: float | None = None, along_default_m: float | None = None):
         self.bathymetry = bathymetry
         self.vehicle = vehicle if isinstance(vehicle, VehicleProfile) else load_vehicle(vehicle)
         cell = float(bathymetry.cell_size)
@@ -150,6 +168,15 @@ class Constraints:
         self.rejections: Counter = Counter()
         #: when set (see :meth:`recording`), every leg that passes is appended to it
         self._passed = None
+        #: the operating area and no-go zones (None: none)
+        self.field = None if field is None or field.empty else field
+        #: the navigation drift whose corridor the seafloor checks cover
+        self.drift = Drift.of(v) if drift is None else drift
+        self.corridor = None if self.drift.none else Corridor(bathymetry)
+        self.zone_margin_m = float(v.waypoint_tolerance_m if zone_margin_m is None
+                                   else zone_margin_m)
+        self.along_default_m = float(along_default_m or 0.0)
+        self._zone_raster = None
 
     # ------------------------------------------------------------------ internals
     def max_turn_rad(self, length_m):
@@ -212,7 +239,10 @@ class Constraints:
         if margin == self.incline_margin:
             return self
         other = Constraints(self.bathymetry, self.vehicle, area_mask=self.area_mask,
-                            sample_spacing_m=self.sample_spacing_m, incline_margin=margin)
+                            sample_spacing_m=self.sample_spacing_m, incline_margin=margin,
+                            field=self.field, drift=self.drift, zone_margin_m=self.zone_margin_m,
+                            along_default_m=self.along_default_m)
+        other.corridor = self.corridor  # share the band filters
         other.rejections = self.rejections
         other._parent = self
         return other
@@ -223,20 +253,76 @@ class Constraints:
             root._passed.append((np.array(p0s[ok], dtype=float), np.array(p1s[ok], dtype=float),
                                  np.array(h_in[ok], dtype=float)))
 
-    def _state_codes(self, x, y):
-        """Reason code per point (0 = valid) and the bilinear seafloor depth; any array shape."""
+    def radius(self, along_m):
+        """Drift radius (m) after ``along_m`` metres flown (``along_default_m`` for None)."""
+        return self.drift.radius(self.along_default_m if along_m is None else along_m)
+
+    def _zone_clearance_raster(self):
+        if self._zone_raster is None:
+            self._zone_raster = self.field.clearance_raster(self.bathymetry).ravel()
+        return self._zone_raster
+
+    def _state_codes(self, x, y, radius=None, zones=True, cells=False):
+        """Reason code per point (0 = valid) and the bilinear seafloor depth; any array shape
+        (and, with ``cells``, the flat index of each point's cell, -1 off the raster).
+
+        ``radius`` (scalar or one per point): the drift radius there; None skips the corridor
+        and zone checks (the plain state checks only). ``zones=False`` leaves the zones to the
+        caller (a leg is checked against them as a whole)."""
         x = np.asarray(x, dtype=float)
         depth, r, c = self.bathymetry.lookup(x, y)
         inside = r >= 0
         if self.area_mask is not None:
             inside &= self.area_mask[np.maximum(r, 0), np.maximum(c, 0)]
-        # the first failing condition wins: outside, no bathymetry, too shallow, too deep
+        # the first failing condition wins: outside, no bathymetry, too shallow, too deep, ...
         codes = np.zeros(depth.shape, dtype=np.int8)
+        if radius is not None:
+            ok = inside & np.isfinite(depth)
+            rad = np.broadcast_to(np.asarray(radius, dtype=float).ravel(), depth.shape) \
+                if np.ndim(radius) else np.full(depth.shape, float(radius))
+            flat = r * self.bathymetry.cols + c
+            if self.corridor is not None and ok.any():
+                i = np.flatnonzero(ok)
+                sh, dp, kn = self.corridor.extremes_at(flat[i], rad[i])
+                with np.errstate(invalid="ignore"):
+                    bad = ~kn | (sh < self.min_seafloor_depth_m - _EPS) | \
+                        (dp > self.max_seafloor_depth_m + _EPS)
+                codes[i[bad]] = _DRIFT
+            if zones and self.field is not None and ok.any():
+                codes[self._zone_bad(x.ravel(), np.ravel(y), flat, rad, ok)] = _ZONE
         codes[depth > self.max_seafloor_depth_m + _EPS] = _DEEP
         codes[depth < self.min_seafloor_depth_m - _EPS] = _SHALLOW
         codes[np.isnan(depth)] = _NOB
         codes[~inside] = _OUT
+        if cells:
+            flat = np.where(r >= 0, r * self.bathymetry.cols + c, -1)
+            return codes.reshape(x.shape), depth.reshape(x.shape), flat.reshape(x.shape)
         return codes.reshape(x.shape), depth.reshape(x.shape)
+
+    def _zone_bad(self, x, y, flat, rad, ok):
+        """Points (among ``ok``) closer to a zone or the area's boundary than the margin plus
+        their drift radius: the raster pre-filter, then the exact clearance where needed."""
+        need = self.zone_margin_m + rad
+        rc = self._zone_clearance_raster()[np.where(ok, flat, 0)]
+        maybe = ok & (rc - 1.5 * self.bathymetry.cell_size < need)
+        bad = np.zeros(len(x), dtype=bool)
+        if maybe.any():
+            i = np.flatnonzero(maybe)
+            bad[i] = self.field.clearance(np.column_stack([x[i], y[i]])) < need[i]
+        return bad
+
+    def _legs_in_zones(self, p0s, p1s, flat_samples, rad):
+        """Legs (rows of samples ``flat_samples``) that come closer to a zone or the area's
+        boundary than the margin plus their drift radius ``rad``, exactly, pre-filtered."""
+        need = self.zone_margin_m + rad
+        rc = self._zone_clearance_raster()[np.maximum(flat_samples, 0)]
+        rc = np.where(flat_samples >= 0, rc, -np.inf).min(axis=1)
+        maybe = rc - 1.5 * self.bathymetry.cell_size - 0.5 * self.sample_spacing_m < need
+        bad = np.zeros(len(p0s), dtype=bool)
+        if maybe.any():
+            i = np.flatnonzero(maybe)
+            bad[i] = self.field.leg_clearance(p0s[i], p1s[i]) < need[i]
+        return bad
 
     def _k_samples(self, step_m):
         """Samples spanning the slope baseline (about one cell) for a sample step ``step_m``."""
@@ -246,28 +332,33 @@ class Constraints:
         return np.maximum(k, 1).astype(np.int64)
 
     # ------------------------------------------------------------------ states
-    def state_valid(self, xy) -> np.ndarray:
-        """Bool (n,): whether each point is a safe place for the vehicle to be."""
+    def state_valid(self, xy, along_m=None, nominal: bool = False) -> np.ndarray:
+        """Bool (n,): whether each point is a safe place for the vehicle to be after ``along_m``
+        metres flown (see the module notes); ``nominal``: the plain checks only (area mask,
+        bathymetry, depth limits at the point itself; no zones, no drift corridor)."""
         xy = np.atleast_2d(np.asarray(xy, dtype=float))
-        codes, _ = self._state_codes(xy[:, 0], xy[:, 1])
+        codes, _ = self._state_codes(xy[:, 0], xy[:, 1],
+                                     None if nominal else self.radius(along_m))
         return codes == _OK
 
-    def state_reasons(self, xy) -> list:
+    def state_reasons(self, xy, along_m=None, nominal: bool = False) -> list:
         """The reason each point is invalid (``None`` where it is valid)."""
         xy = np.atleast_2d(np.asarray(xy, dtype=float))
-        codes, _ = self._state_codes(xy[:, 0], xy[:, 1])
+        codes, _ = self._state_codes(xy[:, 0], xy[:, 1],
+                                     None if nominal else self.radius(along_m))
         return list(_REASON_OF[codes])
 
     # ------------------------------------------------------------------ one leg
-    def leg_reason(self, p0, p1, heading_in=None, count=True):
+    def leg_reason(self, p0, p1, heading_in=None, count=True, along_m=None):
         """Why the leg p0 -> p1 is invalid (a reason string), or ``None`` when it is valid.
 
-        This is the plain one-leg implementation; :meth:`motion_valid_many` is the vectorised one
-        and gives the same answers.
+        ``along_m``: the distance flown before the leg (for the drift radius). This is the plain
+        one-leg implementation; :meth:`legs_valid` is the vectorised one and gives the same
+        answers.
         """
         p0 = np.asarray(p0, dtype=float).reshape(2)
         p1 = np.asarray(p1, dtype=float).reshape(2)
-        reason = self._leg_code(p0, p1, heading_in)
+        reason = self._leg_code(p0, p1, heading_in, along_m)
         if reason == _OK:
             if getattr(self, "_parent", self)._passed is not None:
                 h = np.nan if heading_in is None else float(heading_in)
@@ -277,9 +368,10 @@ class Constraints:
             self.rejections[REASONS[reason - 1]] += 1
         return REASONS[reason - 1]
 
-    def _leg_code(self, p0, p1, heading_in):
+    def _leg_code(self, p0, p1, heading_in, along_m=None):
         dx, dy = p1[0] - p0[0], p1[1] - p0[1]
         length = float(np.hypot(dx, dy))
+        rad = float(self.radius((self.along_default_m if along_m is None else along_m) + length))
         early = _OK
         if length > self.max_leg_length_m + _EPS:
             early = _LONG
@@ -288,19 +380,22 @@ class Constraints:
             if turn > float(self.max_turn_rad(length)) + _EPS:
                 early = _TURN
         if early != _OK:  # the end still comes first
-            code, _ = self._state_codes(p1[:1], p1[1:])
+            code, _ = self._state_codes(p1[:1], p1[1:], rad)
             return int(code[0]) if code[0] != _OK else early
         n = max(math.ceil(length / self.sample_spacing_m), 1) + 1
         t = _fractions(n)
         x = p0[0] + t * dx
         y = p0[1] + t * dy
         x[-1], y[-1] = p1[0], p1[1]  # exactly the end
-        codes, depth = self._state_codes(x, y)
+        codes, depth, flat = self._state_codes(x, y, rad, zones=False, cells=True)
         if codes[-1] != _OK:
             return int(codes[-1])
         bad = np.flatnonzero(codes != _OK)
         if bad.size:
             return int(codes[bad[0]])
+        if self.field is not None and self._legs_in_zones(p0[None, :], p1[None, :], flat[None, :],
+                                                          np.array([rad]))[0]:
+            return _ZONE
         if length <= 0:
             return _OK
         s = t * length
@@ -312,13 +407,15 @@ class Constraints:
         bad = np.flatnonzero(viol != _OK)
         return int(viol[bad[0]]) if bad.size else _OK
 
-    def motion_valid(self, p0, p1, heading_in=None) -> bool:
+    def motion_valid(self, p0, p1, heading_in=None, along_m=None) -> bool:
         """Whether the leg p0 -> p1, entered with compass heading ``heading_in`` (radians, or
-        ``None`` for no turn check), is safe. A rejection is counted by reason."""
-        return self.leg_reason(p0, p1, heading_in) is None
+        ``None`` for no turn check) after ``along_m`` metres flown, is safe. A rejection is
+        counted by reason."""
+        return self.leg_reason(p0, p1, heading_in, along_m=along_m) is None
 
     # ------------------------------------------------------------------ many legs
-    def motion_valid_many(self, p0, p1s, heading_in=None, return_reasons=False, count=True):
+    def motion_valid_many(self, p0, p1s, heading_in=None, return_reasons=False, count=True,
+                          along_m=None):
         """Vectorised :meth:`motion_valid` for many candidate ends from one start.
 
         ``heading_in`` is one heading for all, ``None``, or one per candidate (NaN = no check).
@@ -327,15 +424,18 @@ class Constraints:
         """
         p1s = np.atleast_2d(np.asarray(p1s, dtype=float))
         p0s = np.broadcast_to(np.asarray(p0, dtype=float).reshape(1, 2), p1s.shape)
-        return self.legs_valid(p0s, p1s, heading_in, return_reasons=return_reasons, count=count)
+        return self.legs_valid(p0s, p1s, heading_in, return_reasons=return_reasons, count=count,
+                               along_m=along_m)
 
-    def legs_valid(self, p0s, p1s, heading_in=None, return_reasons=False, count=True):
+    def legs_valid(self, p0s, p1s, heading_in=None, return_reasons=False, count=True,
+                   along_m=None):
         """Vectorised :meth:`motion_valid` for independent legs, each with its own start.
 
         ``p0s`` and ``p1s`` are (n, 2); ``heading_in`` is one heading, ``None``, or one per leg
-        (NaN = no turn check). Rejections are counted by reason unless ``count=False``.
+        (NaN = no turn check); ``along_m`` one distance flown before every leg, or one per leg.
+        Rejections are counted by reason unless ``count=False``.
         """
-        codes = self.leg_codes(p0s, p1s, heading_in)
+        codes = self.leg_codes(p0s, p1s, heading_in, along_m=along_m)
         if count:
             self.count(codes)
         ok = codes == _OK
@@ -343,7 +443,7 @@ class Constraints:
             return ok, list(_REASON_OF[codes])
         return ok
 
-    def leg_codes(self, p0s, p1s, heading_in=None) -> np.ndarray:
+    def leg_codes(self, p0s, p1s, heading_in=None, along_m=None) -> np.ndarray:
         """Reason code per leg ``p0s[i] -> p1s[i]`` (0 = valid, else ``REASONS[code - 1]``),
         vectorised; nothing is counted (a probe: the caller counts what it rejects)."""
         p1s = np.atleast_2d(np.asarray(p1s, dtype=float))
@@ -355,7 +455,9 @@ class Constraints:
             h_in = np.broadcast_to(np.asarray(heading_in, dtype=float), (n,))
         if n == 0:
             return np.zeros(0, dtype=np.int8)
-        codes = self._check_legs(p0s, p1s, h_in)
+        along = np.broadcast_to(np.asarray(self.along_default_m if along_m is None else along_m,
+                                           dtype=float), (n,))
+        codes = self._check_legs(p0s, p1s, h_in, along)
         if getattr(self, "_parent", self)._passed is not None:
             self._record(p0s, p1s, h_in, codes == _OK)
         return codes
@@ -365,8 +467,9 @@ class Constraints:
         """Reason names of codes (``None`` where valid)."""
         return list(_REASON_OF[np.asarray(codes)])
 
-    def path_valid(self, waypoints):
-        """Check every leg of a path, the heading carried over from the previous leg.
+    def path_valid(self, waypoints, along0_m: float = 0.0):
+        """Check every leg of a path, the heading carried over from the previous leg and the
+        distance flown counted from ``along0_m`` at its first waypoint (the launch: 0).
 
         Returns ``(ok, [(leg_index, reason), ...])`` listing every failing leg (leg ``i`` runs
         from waypoint ``i`` to ``i + 1``; a first waypoint that is itself invalid is reported as
@@ -378,27 +481,31 @@ class Constraints:
         if len(wp) == 0:
             return False, [(0, "no_waypoints")]
         if len(wp) == 1:
-            codes, _ = self._state_codes(wp[:, 0], wp[:, 1])
+            codes, _ = self._state_codes(wp[:, 0], wp[:, 1], self.radius(along0_m))
             return (True, []) if codes[0] == _OK else (False, [(0, REASONS[codes[0] - 1])])
-        codes = self.leg_codes(wp[:-1], wp[1:], incoming_headings(wp))
+        d = np.diff(wp, axis=0)
+        along = along0_m + np.concatenate([[0.0], np.cumsum(np.hypot(d[:, 0], d[:, 1]))[:-1]])
+        codes = self.leg_codes(wp[:-1], wp[1:], incoming_headings(wp), along_m=along)
         failures = [(int(i), REASONS[int(codes[i]) - 1]) for i in np.flatnonzero(codes != _OK)]
         return (not failures), failures
 
-    def _check_legs(self, p0s, p1s, h_in):
+    def _check_legs(self, p0s, p1s, h_in, along):
         """Reason code (0 = valid) per leg p0s[i] -> p1s[i] entered on heading h_in[i] (NaN: no
-        turn check); all numpy, chunked over legs. The reasons are those of the order in the
-        module notes (the end first); the end is looked up with the samples, in one pass, except
-        for legs that fail the length or turn check (their samples are not needed)."""
+        turn check) after ``along[i]`` metres flown; all numpy, chunked over legs. The reasons
+        are those of the order in the module notes (the end first); the end is looked up with
+        the samples, in one pass, except for legs that fail the length or turn check (their
+        samples are not needed)."""
         codes = np.zeros(len(p1s), dtype=np.int8)
         d = p1s - p0s
         lengths = np.hypot(d[:, 0], d[:, 1])
+        rad = self.drift.radius(along + lengths)  # at each leg's end: the largest on it
         too_long = lengths > self.max_leg_length_m + _EPS
         with np.errstate(invalid="ignore"):
             turn = angle_diff(np.arctan2(d[:, 0], d[:, 1]), h_in)
             too_sharp = np.isfinite(h_in) & (lengths > 0) & (turn > self.max_turn_rad(lengths) + _EPS)
         early = np.flatnonzero(too_long | too_sharp)
         if early.size:
-            ends, _ = self._state_codes(p1s[early, 0], p1s[early, 1])
+            ends, _ = self._state_codes(p1s[early, 0], p1s[early, 1], rad[early])
             codes[early] = np.where(ends != _OK, ends, np.where(too_long[early], _LONG, _TURN))
         todo = np.flatnonzero(~(too_long | too_sharp))
         if todo.size == 0:
@@ -413,14 +520,15 @@ class Constraints:
             padded = n_sorted[start:] * np.arange(1, len(order) - start + 1)
             stop = start + max(1, int(np.searchsorted(padded, _MAX_CHUNK_SAMPLES, side="right")))
             legs = order[start:stop]
-            codes[legs] = self._along(p0s[legs], p1s[legs], lengths[legs], n_sorted[start:stop])
+            codes[legs] = self._along(p0s[legs], p1s[legs], lengths[legs], n_sorted[start:stop],
+                                      rad[legs])
             start = stop
         return codes
 
-    def _along(self, p0s, p1s, lengths, n_samp):
+    def _along(self, p0s, p1s, lengths, n_samp, rad):
         """Codes for legs that passed the length and turn checks: the end, then the samples,
-        then the slopes. Samples run from the start to exactly the end (padded samples repeat
-        the end)."""
+        then the zones, then the slopes. Samples run from the start to exactly the end (padded
+        samples repeat the end); ``rad`` is each leg's drift radius."""
         m = int(n_samp.max())
         last = (n_samp - 1)[:, None]
         i = np.arange(m)[None, :]
@@ -429,7 +537,8 @@ class Constraints:
         d = p1s - p0s
         x = np.where(at_end, p1s[:, :1], p0s[:, :1] + t * d[:, :1])
         y = np.where(at_end, p1s[:, 1:], p0s[:, 1:] + t * d[:, 1:])
-        scodes, depth = self._state_codes(x, y)
+        scodes, depth, flat = self._state_codes(x, y, np.repeat(rad[:, None], m, axis=1),
+                                                zones=False, cells=True)
         rows = np.arange(len(p0s))
         end = scodes[rows, last[:, 0]]
         bad = scodes != _OK
@@ -437,6 +546,11 @@ class Constraints:
         first = np.argmax(bad, axis=1)
         out = np.where(end != _OK, end,
                        np.where(has_bad, scodes[rows, first], _OK)).astype(np.int8)
+        if self.field is not None:
+            live = np.flatnonzero(~has_bad)
+            zone = self._legs_in_zones(p0s[live], p1s[live], flat[live], rad[live])
+            out[live[zone]] = _ZONE
+            has_bad[live[zone]] = True
         # slopes over a baseline of about one cell
         s = t * lengths[:, None]
         k = np.minimum(self._k_samples(lengths / (n_samp - 1)), n_samp - 1)

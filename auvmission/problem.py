@@ -94,6 +94,8 @@ class SurveyProblem:
     expansion_m: float | None = None
     habitat: np.ndarray | None = None  # optional int label raster for M_H
     sample_spacing_m: float | None = None  # feature sampling along legs; default the cell size
+    #: the operating area and no-go zones (:class:`auvmission.field.FieldGeometry`), or None
+    field_geometry: object = None
     constraints: object = field(default=None, repr=False)
     #: sentences saying why the bathymetry may not resolve this survey (:func:`check_resolution`)
     warnings: list = field(default_factory=list, repr=False, compare=False)
@@ -122,7 +124,10 @@ class SurveyProblem:
         if self.sample_spacing_m is None:
             self.sample_spacing_m = b.cell_size
         if self.constraints is None:
-            self.constraints = Constraints(b, self.vehicle, area_mask=self.area_mask)
+            # checks that do not say how far the vehicle has flown assume the whole budget
+            self.constraints = Constraints(b, self.vehicle, area_mask=self.area_mask,
+                                           field=self.field_geometry,
+                                           along_default_m=self.budget_m)
         if self.start is not None:
             self.start = np.asarray(self.start, dtype=float).reshape(2)
             self.check_start(self.start)
@@ -142,8 +147,8 @@ class SurveyProblem:
                 f"start ({x:.1f}, {y:.1f}) is outside the raster ({x0:.1f}..{x1:.1f} E, "
                 f"{y0:.1f}..{y1:.1f} N); give a start inside the survey area"
             )
-        if not self.constraints.state_valid(np.array([[x, y]]))[0]:
-            reason = self.constraints.state_reasons(np.array([[x, y]]))[0]
+        if not self.constraints.state_valid(np.array([[x, y]]), along_m=0.0)[0]:
+            reason = self.constraints.state_reasons(np.array([[x, y]]), along_m=0.0)[0]
             raise PlanningError(
                 f"start ({x:.1f}, {y:.1f}) is not usable: {_REASON_TEXT.get(reason, reason)} "
                 f"({reason}); give a start in water deep enough for the vehicle"
@@ -173,15 +178,17 @@ class SurveyProblem:
                              habitat=self.habitat, spacing=self.sample_spacing_m)
 
     def random_valid_xy(self, n: int, rng) -> np.ndarray:
-        """Random state-valid locations (rejection-sampled from valid cells)."""
+        """Random locations valid by the plain state checks (rejection-sampled from valid cells;
+        zones and the drift corridor are left to the legs that reach them)."""
         out = []
         need = n
         why = Counter()
         for _ in range(20):
             cand = self.bathymetry.random_valid_xy(max(2 * need, 64), rng)
-            ok = self.constraints.state_valid(cand)
+            ok = self.constraints.state_valid(cand, nominal=True)
             if not ok.all():
-                why.update(r for r in self.constraints.state_reasons(cand[~ok]) if r)
+                why.update(r for r in self.constraints.state_reasons(cand[~ok], nominal=True)
+                           if r)
             out.append(cand[ok][:need])
             need -= int(min(ok.sum(), need))
             if need <= 0:

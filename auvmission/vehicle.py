@@ -22,6 +22,9 @@ File layout::
     reserve_pct = 20.0
     waypoint_tolerance_m = 3.0
     max_leg_length_m = 750.0
+    nav_drift_pct = 1.0              # horizontal error growth, % of the distance since the fix
+    initial_position_error_m = 5.0   # GPS fix at the surface, at launch
+    zone_buffer_m = 10.0             # clearance kept from no-go zones
     default_format = "cola2"
     actions = []                     # or [[actions]] tables with id = "..." and params = [...]
 
@@ -61,6 +64,9 @@ _NUMBERS = {
     "reserve_pct": ("%", "reserve", 0.0, False),
     "waypoint_tolerance_m": ("m", "waypoint_tolerance", 0.0, True),
     "max_leg_length_m": ("m", "max_leg_length", 0.0, True),
+    "nav_drift_pct": ("%", "nav_drift", 0.0, False),
+    "initial_position_error_m": ("m", "initial_position_error", 0.0, False),
+    "zone_buffer_m": ("m", "zone_buffer", 0.0, False),
 }
 _ENDURANCE = {
     "endurance_m": ("m", "endurance", 0.0, True),
@@ -107,6 +113,12 @@ class VehicleProfile:
     terrain_frame: bool
     actions: tuple[ActionSpec, ...] = ()
     endurance_h: float | None = None  # the time the profile gave, when it gave a time
+    #: horizontal navigation error growth, % of the distance travelled since the last fix
+    nav_drift_pct: float = 0.0
+    #: horizontal position error at the fix (GPS at the surface, at launch), m
+    initial_position_error_m: float = 0.0
+    #: default clearance kept from no-go zones (``--avoid-buffer``), m
+    zone_buffer_m: float = 0.0
 
     @property
     def usable_endurance_m(self) -> float:
@@ -161,6 +173,9 @@ class VehicleProfile:
             ("usable_endurance_m", f"{self.usable_endurance_m:.0f}", "m (derived)"),
             ("waypoint_tolerance_m", f"{self.waypoint_tolerance_m:g}", "m"),
             ("max_leg_length_m", f"{self.max_leg_length_m:g}", "m"),
+            ("nav_drift_pct", f"{self.nav_drift_pct:g}", "% of the distance since the fix"),
+            ("initial_position_error_m", f"{self.initial_position_error_m:g}", "m at launch"),
+            ("zone_buffer_m", f"{self.zone_buffer_m:g}", "m from no-go zones"),
             ("default_format", self.default_format, ""),
             ("altitude_mode", str(self.altitude_mode).lower(), "bool"),
             ("terrain_frame", str(self.terrain_frame).lower(), "bool"),
@@ -387,6 +402,9 @@ def _parse(path: Path) -> VehicleProfile:
         terrain_frame=sw["terrain_frame"],
         actions=tuple(actions),
         endurance_h=endurance_h,
+        nav_drift_pct=nums["nav_drift_pct"],
+        initial_position_error_m=nums["initial_position_error_m"],
+        zone_buffer_m=nums["zone_buffer_m"],
     )
 
 

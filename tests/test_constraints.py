@@ -33,6 +33,8 @@ def vehicle(**kw):
         cruise_speed_m_s=1.0,
         max_turn_rate_deg_s=30.0,
         max_leg_length_m=1000.0,
+        nav_drift_pct=0.0,  # the rules one at a time: the drift corridor has tests of its own
+        initial_position_error_m=0.0,
     )
     base.update(kw)
     return replace(load_vehicle("generic"), **base)

@@ -33,6 +33,9 @@ endurance_h = 2.0
 reserve_pct = 10.0
 waypoint_tolerance_m = 2.0
 max_leg_length_m = 500.0
+nav_drift_pct = 1.0
+initial_position_error_m = 5.0
+zone_buffer_m = 10.0
 default_format = "cola2"
 
 [software]

@@ -131,9 +131,9 @@ class _Completion:
         step = min(self.step_max, left)
         want, gain, rate, scoring = self._target(p0, left, step)
         ends, tried = self._fan(p0, h, want, step)
-        ok = self.strict.motion_valid_many(p0, ends, heading_in=h)
-        if not ok.any() and self.any is not self.strict:
-            ok = self.any.motion_valid_many(p0, ends, heading_in=h)  # no leg with headroom
+        ok = self.strict.motion_valid_many(p0, ends, heading_in=h, along_m=self.cost)
+        if not ok.any() and self.any is not self.strict:  # no leg with headroom
+            ok = self.any.motion_valid_many(p0, ends, heading_in=h, along_m=self.cost)
         if not ok.any():
             return False
         cand = np.flatnonzero(ok)
@@ -220,7 +220,8 @@ class _Completion:
             for i in order:
                 ends2, _ = self._fan(ends[i], float(tried[i]), float(tried[i]),
                                      min(self.step_max, left_after))
-                if self.any.motion_valid_many(ends[i], ends2, heading_in=float(tried[i])).any():
+                if self.any.motion_valid_many(ends[i], ends2, heading_in=float(tried[i]),
+                                              along_m=self.cost + step).any():
                     return int(i)
         return j
 

@@ -306,7 +306,8 @@ class _RRTRun:
         h = float(tree.heading[node])
         bearing = clamp_turn(math.atan2(dx, dy), h, planned_max_turn(self.c, step))
         p1 = p0 + step * np.array([math.sin(bearing), math.cos(bearing)])
-        if not self.c.motion_valid(p0, p1, heading_in=(h if np.isfinite(h) else None)):
+        if not self.c.motion_valid(p0, p1, heading_in=(h if np.isfinite(h) else None),
+                                   along_m=float(tree.cost[node])):
             return None
         return p1, bearing
 

@@ -90,7 +90,8 @@ def leaving_headings(problem, xy, n_headings: int = N_HEADINGS, rng=None) -> int
     off = 0.0 if rng is None else float(rng.uniform(0, 2 * math.pi / n_headings))
     b = off + np.arange(n_headings) * (2 * math.pi / n_headings)
     ends = np.asarray(xy, dtype=float)[None, :] + step * unit(b)
-    ok = problem.constraints.motion_valid_many(np.asarray(xy, dtype=float), ends, heading_in=None)
+    ok = problem.constraints.motion_valid_many(np.asarray(xy, dtype=float), ends, heading_in=None,
+                                               along_m=0.0)
     return int(np.count_nonzero(ok))
 
 

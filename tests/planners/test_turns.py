@@ -22,13 +22,18 @@ CELL_M = 5.0
 CENTRE = np.array([1000.0, 1000.0])
 
 
+def exact_nav(v):
+    """``v`` navigating without drift: these tests are about the turn geometry alone."""
+    return dataclasses.replace(v, nav_drift_pct=0.0, initial_position_error_m=0.0)
+
+
 def slow_vehicle():
     """1 deg/s at 1 m/s: a 57 m turn radius, ~36 degrees the sharpest turn within tolerance."""
-    return dataclasses.replace(load_vehicle("sparus2"), max_turn_rate_deg_s=1.0)
+    return exact_nav(dataclasses.replace(load_vehicle("sparus2"), max_turn_rate_deg_s=1.0))
 
 
-VEHICLES = {"sparus2": lambda: load_vehicle("sparus2"),
-            "bluerov2": lambda: load_vehicle("bluerov2"),
+VEHICLES = {"sparus2": lambda: exact_nav(load_vehicle("sparus2")),
+            "bluerov2": lambda: exact_nav(load_vehicle("bluerov2")),
             "slow": slow_vehicle}
 
 
@@ -154,7 +159,7 @@ def test_terrain_on_the_short_side_turns_the_other_way():
     # land east of the waypoint (x from 1010 m to 1050 m, y from 980 m to 1040 m)
     depth[400 - 208:400 - 196, 202:210] = -2.0
     bathy = grid(depth)
-    cons = Constraints(bathy, load_vehicle("sparus2"))
+    cons = Constraints(bathy, exact_nav(load_vehicle("sparus2")))
     assert cons.state_valid(CENTRE[None, :])[0]
     assert not cons.state_valid(np.array([[1015.0, 1000.0]]))[0]
     target = CENTRE + [3.0, -300.0]  # almost behind, slightly right: the right turn is shorter
@@ -168,7 +173,7 @@ def test_terrain_on_the_short_side_turns_the_other_way():
 def test_impossible_turn_is_none():
     depth = np.full((400, 400), -2.0)
     depth[:, 199:201] = 30.0  # a 10 m wide channel running north-south, x from 995 m to 1005 m
-    cons = Constraints(grid(depth), load_vehicle("sparus2"))
+    cons = Constraints(grid(depth), exact_nav(load_vehicle("sparus2")))
     assert cons.state_valid(CENTRE[None, :])[0]
     target = CENTRE - [0.0, 200.0]  # due south, heading north: no room to turn
     assert turns.turn_towards(cons, CENTRE, 0.0, target, max_piece_m=PIECE_M) is None

@@ -149,8 +149,9 @@ class RolloutEngine:
         """Rollouts from ``start`` = (x, y, heading, cost) with pool rewards ``aim_d2``. Returns
         (rollouts: one list of waypoints each, pre_ok, pre_reasons).
 
-        ``pre`` = (p0, p1s, heading) are extra legs checked in the first round (an expansion's
-        candidates); when the first of them fails the rollouts stop after that round.
+        ``pre`` = (p0, p1s, heading, cost) are extra legs checked in the first round (an
+        expansion's candidates, ``cost`` flown before them); when the first of them fails the
+        rollouts stop after that round.
         """
         pol, rng = self.policy, self.rng
         x0, y0, h0, c0 = start
@@ -170,12 +171,13 @@ class RolloutEngine:
         pre_ok = pre_reasons = None
         horizon = CHAIN_HORIZON
         while active or pre is not None:
-            p0s, p1s, hs, plans = self._round(active, state, draws, k_max, horizon, pre)
+            p0s, p1s, hs, costs, plans = self._round(active, state, draws, k_max, horizon, pre)
             if not p0s:
                 break
             ok, reasons = self.cons.legs_valid(np.asarray(p0s), np.asarray(p1s),
                                                np.asarray(hs, dtype=float),
-                                               return_reasons=True, count=False)
+                                               return_reasons=True, count=False,
+                                               along_m=np.asarray(costs, dtype=float))
             if pre is not None:
                 n_pre = len(pre[1])
                 pre_ok, pre_reasons = ok[:n_pre], reasons[:n_pre]
@@ -188,11 +190,12 @@ class RolloutEngine:
         return [s[7] for s in state], pre_ok, pre_reasons
 
     def _round(self, active, state, draws, k_max, horizon, pre):
-        """The legs of one round of checks: ``pre``'s, then each active rollout's candidates
-        for its current step and the chain of preferred steps after the first."""
+        """The legs of one round of checks (their starts, ends, incoming headings and the
+        distances flown before them): ``pre``'s, then each active rollout's candidates for its
+        current step and the chain of preferred steps after the first."""
         pol = self.policy
         aim, uu, targets = draws
-        p0s, p1s, hs = [], [], []
+        p0s, p1s, hs, costs = [], [], [], []
         off = 0
         if pre is not None:
             pre_p1s = np.atleast_2d(np.asarray(pre[1], dtype=float))
@@ -200,6 +203,7 @@ class RolloutEngine:
             p0s.extend([tuple(pre[0])] * off)
             p1s.extend(map(tuple, pre_p1s))
             hs.extend([pre[2]] * off)
+            costs.extend([pre[3]] * off)
         plans = {}
         step, min_step = pol.step, pol.min_step
         for i in active:
@@ -216,6 +220,7 @@ class RolloutEngine:
                 p0s.append((x, y))
                 p1s.append(e)
                 hs.append(h)
+                costs.append(cost)
             chain = []
             if cand:
                 cx, cy = ends[0]
@@ -233,12 +238,13 @@ class RolloutEngine:
                     p0s.append((cx, cy))
                     p1s.append((nx, ny))
                     hs.append(ch)
+                    costs.append(ccost)
                     chain.append((nx, ny, hn))
                     ccost += math.hypot(nx - cx, ny - cy)
                     cx, cy, ch = nx, ny, hn
                     kk += 1
             plans[i] = (first, ends, cand, chain)
-        return p0s, p1s, hs, plans
+        return p0s, p1s, hs, costs, plans
 
     def _accept(self, active, state, plans, ok, reasons, k_max):
         """Advance each rollout by its checked legs up to the first failure; the rollouts that

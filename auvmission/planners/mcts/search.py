@@ -123,7 +123,7 @@ class MCTSRun:
             d2_0 = pool.peek(feats0)
             cost0 = t.cost[u] + float(math.hypot(p1s[0, 0] - x, p1s[0, 1] - y))
             start0 = (float(p1s[0, 0]), float(p1s[0, 1]), float(cand[0]), cost0)
-            rolls, ok, reasons = self.engine.run(start0, d2_0, pre=(t.xy[u], p1s, h))
+            rolls, ok, reasons = self.engine.run(start0, d2_0, pre=(t.xy[u], p1s, h, t.cost[u]))
             self.cons.count(reasons[:int(np.argmax(ok))] if ok.any() else reasons)
         if not ok.any():
             t.failures[u] += 1
