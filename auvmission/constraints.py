@@ -21,6 +21,12 @@ Distances flown: every check takes ``along_m``, the distance flown before the po
 drift radius of a leg is the one at its end); a check that does not give it uses
 ``along_default_m`` (the problem sets the budget: never less cautious).
 
+Recovery (:meth:`Constraints.set_recovery`): a search check that gives ``along_m`` also refuses a
+leg after which the rest of the budget would not cover the way back to the recovery point
+(``"no_way_back"``; the estimate of the way back comes from checked legs,
+:class:`auvmission.planners.routing.Router`). Probes (``leg_codes``) and reports (``path_valid``)
+do not apply it: a complete path ending at recovery needs no reserve.
+
 Motion validity of a leg p0 -> p1 flown after arriving at p0 with heading ``heading_in``, checked
 in this order (the first failure is the reason counted):
 
@@ -89,10 +95,11 @@ REASONS = (
     "descent",
     "in_no_go_zone",
     "drift",
+    "no_way_back",
 )
 _OK = 0
-(_OUT, _NOB, _SHALLOW, _DEEP, _LONG, _TURN, _RISE, _DESC, _ZONE,
- _DRIFT) = range(1, len(REASONS) + 1)
+(_OUT, _NOB, _SHALLOW, _DEEP, _LONG, _TURN, _RISE, _DESC, _ZONE, _DRIFT,
+ _NO_WAY_BACK) = range(1, len(REASONS) + 1)
 _REASON_OF = np.array([None, *REASONS], dtype=object)
 
 _EPS = 1e-9
@@ -177,6 +184,8 @@ class Constraints:
                                    else zone_margin_m)
         self.along_default_m = float(along_default_m or 0.0)
         self._zone_raster = None
+        #: (to_go(xy) -> metres, budget_m) of the recovery reserve, or None
+        self.recovery = None
 
     # ------------------------------------------------------------------ internals
     def max_turn_rad(self, length_m):
@@ -243,6 +252,7 @@ class Constraints:
                             field=self.field, drift=self.drift, zone_margin_m=self.zone_margin_m,
                             along_default_m=self.along_default_m)
         other.corridor = self.corridor  # share the band filters
+        other.recovery = self.recovery
         other.rejections = self.rejections
         other._parent = self
         return other
@@ -252,6 +262,16 @@ class Constraints:
         if root._passed is not None and np.any(ok):
             root._passed.append((np.array(p0s[ok], dtype=float), np.array(p1s[ok], dtype=float),
                                  np.array(h_in[ok], dtype=float)))
+
+    def set_recovery(self, to_go, budget_m: float) -> None:
+        """Refuse, in search checks with a distance flown, legs that leave too little of
+        ``budget_m`` for ``to_go(end)`` metres of way back (see the module notes)."""
+        self.recovery = (to_go, float(budget_m))
+
+    def _no_way_back(self, ends, flown) -> np.ndarray:
+        """Whether the way back from each end, after ``flown`` metres, overruns the budget."""
+        to_go, budget = self.recovery
+        return flown + to_go(ends) > budget + _EPS
 
     def radius(self, along_m):
         """Drift radius (m) after ``along_m`` metres flown (``along_default_m`` for None)."""
@@ -359,6 +379,9 @@ class Constraints:
         p0 = np.asarray(p0, dtype=float).reshape(2)
         p1 = np.asarray(p1, dtype=float).reshape(2)
         reason = self._leg_code(p0, p1, heading_in, along_m)
+        if reason == _OK and along_m is not None and self.recovery is not None:
+            if self._no_way_back(p1[None, :], along_m + float(np.hypot(*(p1 - p0))))[0]:
+                reason = _NO_WAY_BACK
         if reason == _OK:
             if getattr(self, "_parent", self)._passed is not None:
                 h = np.nan if heading_in is None else float(heading_in)
@@ -435,7 +458,8 @@ class Constraints:
         (NaN = no turn check); ``along_m`` one distance flown before every leg, or one per leg.
         Rejections are counted by reason unless ``count=False``.
         """
-        codes = self.leg_codes(p0s, p1s, heading_in, along_m=along_m)
+        codes = self.leg_codes(p0s, p1s, heading_in, along_m=along_m,
+                               reserve=along_m is not None)
         if count:
             self.count(codes)
         ok = codes == _OK
@@ -443,9 +467,10 @@ class Constraints:
             return ok, list(_REASON_OF[codes])
         return ok
 
-    def leg_codes(self, p0s, p1s, heading_in=None, along_m=None) -> np.ndarray:
+    def leg_codes(self, p0s, p1s, heading_in=None, along_m=None, reserve=False) -> np.ndarray:
         """Reason code per leg ``p0s[i] -> p1s[i]`` (0 = valid, else ``REASONS[code - 1]``),
-        vectorised; nothing is counted (a probe: the caller counts what it rejects)."""
+        vectorised; nothing is counted (a probe: the caller counts what it rejects).
+        ``reserve``: also refuse legs that leave no way back (with a recovery point)."""
         p1s = np.atleast_2d(np.asarray(p1s, dtype=float))
         p0s = np.broadcast_to(np.atleast_2d(np.asarray(p0s, dtype=float)), p1s.shape)
         n = len(p1s)
@@ -458,6 +483,11 @@ class Constraints:
         along = np.broadcast_to(np.asarray(self.along_default_m if along_m is None else along_m,
                                            dtype=float), (n,))
         codes = self._check_legs(p0s, p1s, h_in, along)
+        if reserve and self.recovery is not None:
+            live = np.flatnonzero(codes == _OK)
+            if live.size:
+                flown = along[live] + np.hypot(*(p1s[live] - p0s[live]).T)
+                codes[live[self._no_way_back(p1s[live], flown)]] = _NO_WAY_BACK
         if getattr(self, "_parent", self)._passed is not None:
             self._record(p0s, p1s, h_in, codes == _OK)
         return codes

@@ -33,9 +33,10 @@ def lint_text(text: str, fmt: str, vehicle) -> list:
 
 
 def export_plan(plan, vehicle, bathymetry, path, fmt=None, vertical_mode=None, force=False,
-                overwrite=False, **writer_opts) -> ExportResult:
+                overwrite=False, field=None, **writer_opts) -> ExportResult:
     """Turn ``plan`` into ``vehicle``'s mission, replay it, and write it to ``path``.
 
+    ``field``: the operating area and no-go zones the gate checks (default: the plan's own).
     The mission is written only when the validator passes it (warnings allowed) or ``force``;
     otherwise :class:`ValidationFailed` (exit code 3) carries the report. Nothing is written
     unless everything before the write succeeded, and the write is atomic.
@@ -54,7 +55,10 @@ def export_plan(plan, vehicle, bathymetry, path, fmt=None, vertical_mode=None, f
     findings = lint_text(text, name, vehicle) if entry.vehicle_loads else []
     # Replay what the vehicle will actually load: the file's own numbers, read back.
     reread = entry.read_text(text, str(path))
-    report = validate(reread, bathymetry, vehicle, format_findings=findings, source=str(path))
+    if field is None and hasattr(plan, "field_geometry"):
+        field = plan.field_geometry()
+    report = validate(reread, bathymetry, vehicle, format_findings=findings, source=str(path),
+                      field=field)
     if not report.passed and not force:
         raise ValidationFailed(
             f"the mission failed validation ({len(report.errors)} error(s)); nothing was written "

@@ -122,12 +122,40 @@ class FieldGeometry:
         if self.forbidden is not None:
             d = shapely.distance(geoms, self.forbidden)
             inside = shapely.intersects(geoms, self.forbidden)
-            out = np.minimum(out, np.where(inside, -0.0, d) - self.buffer_m)
+            if inside.any():
+                # in a zone: how far in (a point: its distance to the boundary; a leg: at least
+                # a hair, so that no clearance however small accepts it)
+                d[inside] = -np.maximum(shapely.distance(geoms[inside], self.forbidden.boundary),
+                                        1e-6)
+            out = np.minimum(out, d - self.buffer_m)
         if self.area is not None:
             d = shapely.distance(geoms, self.area_boundary)
             within = shapely.within(geoms, self.area)
             out = np.minimum(out, np.where(within, d, -d))
         return out
+
+    def zone_clearance(self, xy) -> np.ndarray:
+        """Exact distance (m) of points to the nearest no-go zone less the buffer (negative
+        inside the buffer); inf without zones."""
+        xy = np.atleast_2d(np.asarray(xy, dtype=float))
+        if self.forbidden is None:
+            return np.full(len(xy), np.inf)
+        g = shapely.points(xy)
+        inside = shapely.intersects(g, self.forbidden)
+        d = shapely.distance(g, self.forbidden)
+        if inside.any():  # inside a zone: how far in (its boundary's distance, negative)
+            d[inside] = -shapely.distance(g[inside], self.forbidden.boundary)
+        return d - self.buffer_m
+
+    def area_clearance(self, xy) -> np.ndarray:
+        """Exact signed distance (m) of points to the area's boundary (negative outside the
+        area); inf without an area."""
+        xy = np.atleast_2d(np.asarray(xy, dtype=float))
+        if self.area is None:
+            return np.full(len(xy), np.inf)
+        g = shapely.points(xy)
+        d = shapely.distance(g, self.area_boundary)
+        return np.where(shapely.within(g, self.area), d, -d)
 
     def clearance(self, xy) -> np.ndarray:
         """Exact signed clearance (m) of points (n, 2): the least of their distance to the nearest
@@ -394,3 +422,16 @@ def nearest_clear_point(fg: FieldGeometry, xy, need_m: float):
     if allowed.is_empty:
         return None
     return np.asarray(nearest_points(allowed, p)[0].coords[0])
+
+
+def drift_corridor(waypoints, drift: Drift, along0_m: float = 0.0):
+    """The region the vehicle may really be in while flying ``waypoints``: every leg widened by
+    the drift radius at its end (a shapely polygon; None without drift)."""
+    wp = np.asarray(waypoints, dtype=float)
+    if drift.none or len(wp) < 2:
+        return None
+    flown = along0_m + np.cumsum(np.hypot(*np.diff(wp, axis=0).T))
+    parts = [shapely.linestrings(wp[i:i + 2]).buffer(float(drift.radius(flown[i])),
+                                                       quad_segs=QUAD_SEGS)
+             for i in range(len(wp) - 1)]
+    return unary_union(parts)

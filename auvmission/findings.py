@@ -32,6 +32,11 @@ RULES = {
     "format": (ERROR, "file breaks a rule the vehicle's software enforces"),
     "zero_length_leg": (WARNING, "zero-length leg"),
     "duplicate_waypoint": (WARNING, "duplicate waypoint"),
+    "outside_operating_area": (ERROR, "the track leaves the operating area"),
+    "inside_no_go_zone": (ERROR, "the track comes within a no-go zone's buffer"),
+    "unsafe_within_drift": (ERROR, "within the navigation-drift radius of the track the seafloor "
+                                   "is unknown or too shallow, or a zone or the area's boundary "
+                                   "is that close"),
 }
 
 @dataclass

@@ -62,6 +62,8 @@ import numpy as np
 
 from .errors import InputError
 from .geo import crs_to_string, from_lonlat, parse_crs, to_lonlat, utm_crs_for_lonlat
+from .corridor import Corridor
+from .field import Drift
 from .legs import n_pieces
 
 MODES = ("depth", "altitude", "surface")
@@ -251,12 +253,19 @@ class Mission:
         pts = np.array(pts, dtype=float)
         m = len(pts) - 1  # number of mission legs between underwater waypoints
 
-        # 2. seafloor under each leg (and under the descent at the first waypoint)
+        # 2. seafloor under each leg (and under the descent at the first waypoint); with
+        # navigation drift, the shallowest and deepest within the drift radius at the leg's end
         sf0 = float(bathymetry.depth_at(pts[0, 0], pts[0, 1]))
         shallow = np.empty(m)
         deep = np.empty(m)
+        drift = Drift.of(vehicle)
+        corridor = None if drift.none else Corridor(bathymetry)
+        flown = np.cumsum(np.hypot(*np.diff(pts, axis=0).T)) if m else np.zeros(0)
         for k in range(m):
-            _, _, d = bathymetry.sample_segment(pts[k], pts[k + 1], half)
+            xy, _, d = bathymetry.sample_segment(pts[k], pts[k + 1], half)
+            if corridor is not None:
+                sh, dp, known = corridor.extremes(xy, float(drift.radius(flown[k])))
+                d = np.concatenate([d, np.where(known, sh, np.nan), np.where(known, dp, np.nan)])
             shallow[k] = np.nanmin(d) if np.isfinite(d).any() else np.nan
             deep[k] = np.nanmax(d) if np.isfinite(d).any() else np.nan
         arrive_s = np.concatenate([[sf0], shallow])   # shallowest under the leg ending at j
@@ -303,8 +312,17 @@ class Mission:
                 tolerance_m=tol, kind=kind,
             )
 
+        plan_kinds = getattr(plan, "leg_kinds", None)
+
+        def kind(j):
+            if j == 0:
+                return "transit"  # the descent to the first waypoint
+            if plan_kinds and plan_kinds[leg_of[j - 1]] == "transit":
+                return "transit"
+            return "survey"
+
         wps = [make(0, "start", "surface")]
-        wps += [make(j, "transit" if j == 0 else "survey", str(wmode[j])) for j in range(m + 1)]
+        wps += [make(j, kind(j), str(wmode[j])) for j in range(m + 1)]
         wps.append(make(m, "end", "surface"))
         name = f"{vehicle.name}-{getattr(plan, 'planner', 'plan')}"
         mission = cls(wps, crs_to_string(plan_crs), vehicle=vehicle.name, name=name)

@@ -14,13 +14,15 @@ import time
 from pathlib import Path
 
 import numpy as np
+from shapely.geometry import mapping
 
 from .bathymetry import Bathymetry
 from .errors import FeatureError, InputError
 from .features import encoded
 from .features.geometric import geometric_features
 from .features.raster import FeatureRaster
-from .geo import crs_to_string, parse_crs, transform_xy
+from .field import field_geometry, read_area
+from .geo import WGS84, crs_to_string, parse_crs, transform_xy
 from .plan import SurveyPlan
 from .planners import Termination, default_iterations, get_planner, plan_multistart
 from .problem import SurveyProblem
@@ -147,17 +149,58 @@ def _load_habitat(bathy, habitat):
     return out
 
 
+def parse_point(value, bathy, flag: str, latlon: bool | None = None) -> np.ndarray:
+    """A point given as ``"LAT,LON"`` (degrees) or ``"E,N"`` (metres in the raster's CRS), a
+    text or a pair, as projected (x, y). ``latlon`` None decides: two numbers that are valid
+    latitude and longitude are lat/lon (eastings and northings never are)."""
+    if isinstance(value, str):
+        parts = [p for p in value.replace(" ", "").split(",") if p]
+        try:
+            vals = [float(p) for p in parts]
+        except ValueError:
+            vals = []
+    else:
+        vals = [float(v) for v in np.asarray(value, dtype=float).reshape(-1)]
+    if len(vals) != 2 or not all(np.isfinite(vals)):
+        raise InputError(f"{flag} {value!r}: give two numbers, LAT,LON in degrees or E,N in "
+                         "the raster's CRS")
+    a, b = vals
+    if latlon is None:
+        latlon = abs(a) <= 90 and abs(b) <= 180
+    if latlon:
+        if abs(a) > 90 or abs(b) > 180:
+            raise InputError(f"{flag} {value!r}: give LAT,LON in degrees")
+        x, y = bathy.lonlat_to_xy(b, a)
+        return np.array([float(np.asarray(x).reshape(-1)[0]), float(np.asarray(y).reshape(-1)[0])])
+    return np.array([a, b])
+
+
+def _area_for_crop(area):
+    """``--area`` as the raster reader takes it: a QGroundControl .plan's inclusion fence becomes
+    its lon/lat polygon; anything else goes as it is."""
+    if area is not None and str(area).lower().endswith(".plan"):
+        return mapping(read_area(area, WGS84))
+    return area
+
+
 def build_problem(bathy_path, vehicle, budget_m, features=None, area=None, values="auto",
                   crs=None, start=None, start_latlon=None, expansion_m=None, habitat=None,
-                  seed: int = 0):
+                  seed: int = 0, launch=None, recover=None, recover_radius_m=None, avoid=None,
+                  avoid_buffer_m=None):
     """Everything up to the planner: a validated :class:`~auvmission.problem.SurveyProblem`.
 
     ``bathy_path``: a raster path or a :class:`~auvmission.bathymetry.Bathymetry`.
     ``vehicle``: a profile name, a TOML path or a VehicleProfile. ``features``: None or
     "geometric" (computed), "encoded" (an autoencoder trained on this site, seeded), a feature
-    raster path, or a FeatureRaster. ``start``: (E, N) in the raster CRS; ``start_latlon``:
-    (lat, lon) in degrees (give at most one). ``habitat``: a label GeoTIFF or an int array on the
-    grid (enables M_H).
+    raster path, or a FeatureRaster. ``launch``: where the dive starts, ``"LAT,LON"`` or
+    ``"E,N"`` (raster CRS) (``start`` (E, N) and ``start_latlon`` (lat, lon) are other spellings;
+    give one); None: the informative start. ``recover``: a point as ``launch``, or ``"launch"``;
+    the dive then ends within ``recover_radius_m`` (default: the waypoint tolerance) of it.
+    ``area``: a box or polygon the raster is cropped to; a polygon file (GeoJSON, or a
+    QGroundControl .plan's inclusion fence) is also the operating area. ``avoid``: no-go zone
+    files (GeoJSON polygons, or a .plan's exclusion fence), kept ``avoid_buffer_m`` clear
+    (default: the vehicle's ``zone_buffer_m``). ``habitat``: a label GeoTIFF or an int array on
+    the grid (enables M_H).
     """
 
     try:
@@ -166,33 +209,41 @@ def build_problem(bathy_path, vehicle, budget_m, features=None, area=None, value
         raise InputError(f"--budget {budget_m!r}: must be a distance in metres") from None
     if not (np.isfinite(budget_m) and budget_m > 0):
         raise InputError(f"--budget {budget_m:g}: must be a positive distance in metres")
-    if start is not None and start_latlon is not None:
-        raise InputError("give either --start E,N or --start-latlon LAT,LON, not both")
+    if sum(v is not None for v in (start, start_latlon, launch)) > 1:
+        raise InputError("give the launch once: --launch LAT,LON (or E,N), --start E,N or "
+                         "--start-latlon LAT,LON")
     prof = vehicle if isinstance(vehicle, VehicleProfile) else load_vehicle(vehicle)
     if isinstance(bathy_path, Bathymetry):
         bathy = bathy_path
     else:
-        bathy = Bathymetry.open(bathy_path, values=values, crs=crs, area=area)
+        bathy = Bathymetry.open(bathy_path, values=values, crs=crs, area=_area_for_crop(area))
+    xy = None
+    if start is not None:
+        xy = parse_point(start, bathy, "--start", latlon=False)
+    elif start_latlon is not None:
+        xy = parse_point(start_latlon, bathy, "--start-latlon", latlon=True)
+    elif launch is not None:
+        xy = parse_point(launch, bathy, "--launch")
+    rec = None
+    if recover is not None:
+        if isinstance(recover, str) and recover.strip().lower() == "launch":
+            if xy is None:
+                raise InputError("--recover launch needs a --launch point")
+            rec = xy.copy()
+        else:
+            rec = parse_point(recover, bathy, "--recover")
+    buffer_m = prof.zone_buffer_m if avoid_buffer_m is None else float(avoid_buffer_m)
+    fg = field_geometry(bathy.crs, area=area, avoid=avoid, buffer_m=buffer_m)
     feats = _load_features(bathy, features, seed)
     space = FeatureSpace(random_state=seed).fit(feats)
     hab = _load_habitat(bathy, habitat)
-    xy = None
-    if start is not None:
-        xy = np.asarray(start, dtype=float).reshape(-1)
-        if xy.size != 2 or not np.isfinite(xy).all():
-            raise InputError(f"--start {start!r}: give two numbers, easting,northing in metres")
-    elif start_latlon is not None:
-        ll = np.asarray(start_latlon, dtype=float).reshape(-1)
-        if ll.size != 2 or not np.isfinite(ll).all() or abs(ll[0]) > 90 or abs(ll[1]) > 180:
-            raise InputError(f"--start-latlon {start_latlon!r}: give LAT,LON in degrees")
-        x, y = bathy.lonlat_to_xy(ll[1], ll[0])
-        xy = np.array([float(np.asarray(x).reshape(-1)[0]), float(np.asarray(y).reshape(-1)[0])])
     if expansion_m is not None:
         expansion_m = float(expansion_m)
         if not (np.isfinite(expansion_m) and expansion_m > 0):
             raise InputError(f"--expansion {expansion_m:g}: must be a positive distance in metres")
     return SurveyProblem(bathy, feats, space, prof, budget_m, start=xy, expansion_m=expansion_m,
-                         habitat=hab)
+                         habitat=hab, field_geometry=None if fg.empty else fg, recover=rec,
+                         recover_radius_m=recover_radius_m)
 
 
 def parse_params(items) -> dict:
@@ -279,5 +330,10 @@ def run_planner(problem, name: str, iterations=None, time_limit=None, restarts: 
         bathymetry_values=getattr(b, "values", None),
         bathymetry_crs=getattr(b, "given_crs", None),
         warnings=list(getattr(problem, "warnings", [])),
+        leg_kinds=result.leg_kinds,
+        launch=None if problem.start is None else [float(v) for v in problem.start],
+        recover=None if problem.recover is None else [float(v) for v in problem.recover],
+        recover_radius_m=problem.recover_radius_m,
+        field_record=None if problem.field_geometry is None else problem.field_geometry.to_record(),
     )
     return result, plan

@@ -13,6 +13,7 @@ import numpy as np
 from . import __version__
 from .bathymetry import Bathymetry
 from .errors import InputError
+from .field import FieldGeometry
 from .geo import crs_to_string, from_lonlat, parse_crs, to_lonlat, utm_crs_for_lonlat
 from .io import atomic_write, jsonable, sha256_file
 
@@ -42,6 +43,14 @@ class SurveyPlan:
     bathymetry_relative: str | None = None
     #: sentences on what the bathymetry cannot resolve (see ``problem.check_resolution``)
     warnings: list = field(default_factory=list)
+    #: "survey" or "transit" per leg (None: every leg a survey leg)
+    leg_kinds: list | None = None
+    #: projected (x, y) of the launch and of the recovery point (None: not given)
+    launch: list | None = None
+    recover: list | None = None
+    recover_radius_m: float | None = None
+    #: the operating area and no-go zones (``FieldGeometry.to_record``), or None
+    field_record: dict | None = None
 
     def __post_init__(self):
         wp = np.asarray(self.waypoints, dtype=float)
@@ -51,6 +60,28 @@ class SurveyPlan:
             raise InputError("plan waypoints contain non-finite coordinates")
         self.waypoints = wp
         self.crs = crs_to_string(self.crs)
+        if self.leg_kinds is not None and len(self.leg_kinds) != max(len(wp) - 1, 0):
+            raise InputError(f"the plan has {len(wp) - 1} legs but {len(self.leg_kinds)} leg "
+                             "kinds")
+
+    @property
+    def survey_length_m(self) -> float:
+        """Length of the survey legs (the whole plan when no leg is a transit)."""
+        if not self.leg_kinds:
+            return self.length_m
+        d = np.hypot(*np.diff(self.waypoints, axis=0).T)
+        return float(d[np.asarray(self.leg_kinds) == "survey"].sum())
+
+    @property
+    def transit_length_m(self) -> float:
+        return self.length_m - self.survey_length_m
+
+    def field_geometry(self):
+        """The plan's operating area and no-go zones (None when it has neither)."""
+        if not self.field_record:
+            return None
+        fg = FieldGeometry.from_record(self.field_record, parse_crs(self.crs))
+        return None if fg.empty else fg
 
     @property
     def length_m(self) -> float:
@@ -99,6 +130,13 @@ class SurveyPlan:
             "created": self.created,
             "status": self.status,
             "warnings": list(self.warnings),
+            "leg_kinds": None if self.leg_kinds is None else list(self.leg_kinds),
+            "survey_length_m": round(self.survey_length_m, 3),
+            "transit_length_m": round(self.transit_length_m, 3),
+            "launch": self._point_record(self.launch),
+            "recover": self._point_record(self.recover),
+            "recover_radius_m": self.recover_radius_m,
+            "field": self.field_record,
         }
         return {
             "type": "FeatureCollection",
@@ -113,6 +151,13 @@ class SurveyPlan:
                 }
             ],
         }
+
+    def _point_record(self, xy):
+        if xy is None:
+            return None
+        lon, lat = to_lonlat(self.crs, np.array([xy[0]]), np.array([xy[1]]))
+        return {"xy": [round(float(xy[0]), 4), round(float(xy[1]), 4)],
+                "lat": round(float(lat[0]), 9), "lon": round(float(lon[0]), 9)}
 
     def save(self, path, overwrite: bool = False) -> Path:
         text = json.dumps(self.to_geojson(folder=Path(path).parent), indent=1)
@@ -150,6 +195,11 @@ class SurveyPlan:
             x, y = from_lonlat(c, coords[:, 0], coords[:, 1])
             wp = np.column_stack([x, y])
         bathy = props.get("bathymetry") if isinstance(props.get("bathymetry"), dict) else {}
+
+        def point(rec):
+            return None if not isinstance(rec, dict) or rec.get("xy") is None else \
+                [float(v) for v in rec["xy"]]
+
         return cls(
             waypoints=wp, crs=crs, planner=props.get("planner", "manual"),
             params=props.get("params") or {}, seed=props.get("seed"),
@@ -160,6 +210,10 @@ class SurveyPlan:
             bathymetry_path=bathy.get("path"), bathymetry_values=bathy.get("values"),
             bathymetry_crs=bathy.get("crs"), bathymetry_relative=bathy.get("relative_path"),
             warnings=list(props.get("warnings") or []),
+            leg_kinds=props.get("leg_kinds") if len(props.get("leg_kinds") or []) == len(wp) - 1
+            else None,
+            launch=point(props.get("launch")), recover=point(props.get("recover")),
+            recover_radius_m=props.get("recover_radius_m"), field_record=props.get("field"),
         )
 
     @classmethod

@@ -41,6 +41,10 @@ def plot_profile(report, path, overwrite: bool = False, title: str | None = None
     ax.fill_between(s, np.where(np.isfinite(sea), sea, np.nan), bottom * 1.08 + 1, color="#c8b48a",
                     label="seafloor", step=None)
     ax.plot(s, sea, color="#7a6540", lw=0.8)
+    if getattr(p, "shallowest", None) is not None:
+        r = p.drift_radius
+        ax.fill_between(s, p.shallowest, p.deepest, color="#7a6540", alpha=0.25, lw=0,
+                        label=f"seafloor within the drift radius ({r.min():.0f}-{r.max():.0f} m)")
     ax.plot(s, p.depth, color="#1f5fbf", lw=1.4, label="vehicle depth")
     ax.axhline(0, color="#6fa8dc", lw=0.8)
     ax.invert_yaxis()
@@ -247,19 +251,31 @@ def _draw_background(ax, fig, bathy, background, clusters=None, n_clusters=None)
 
 
 def plot_paths(bathy, paths: dict, path, background: str = "depth", clusters=None,
-               title: str | None = None, overwrite: bool = False, n_clusters: int | None = None):
+               title: str | None = None, overwrite: bool = False, n_clusters: int | None = None,
+               field=None, corridors: dict | None = None, points: dict | None = None,
+               view=None):
     """Planned paths over the bathymetry (``background="depth"``: hillshaded depth colours with a
     colourbar in metres) or over the cluster raster (``"clusters"``: categorical colours), with a
-    scale bar and easting/northing axes in the raster's CRS. ``paths``: name -> (n, 2) x, y."""
+    scale bar and easting/northing axes in the raster's CRS. ``paths``: name -> (n, 2) x, y.
+    ``field``: the operating area and no-go zones (with their buffers) drawn over it;
+    ``corridors``: name -> the drift corridor polygon of a path; ``points``: label -> (x, y)
+    (the launch, the recovery point). ``view``: (xmin, xmax, ymin, ymax) shown (default: the
+    whole raster)."""
     plt = _plt()
     extent = _extent(bathy.transform, bathy.shape)
+    if view is not None:
+        extent = (max(view[0], extent[0]), min(view[1], extent[1]),
+                  max(view[2], extent[2]), min(view[3], extent[3]))
     aspect = (extent[3] - extent[2]) / max(extent[1] - extent[0], 1e-9)
     width = 10.0
     fig, ax = plt.subplots(figsize=(width, float(np.clip(width * aspect * 0.78, 3.5, 12.0)) + 0.8))
     patches = _draw_background(ax, fig, bathy, background, clusters, n_clusters)
     _map_axes(ax, extent, bathy.crs)
     _scale_bar(ax, extent)
+    _draw_field(ax, field, corridors, points)
     _draw_paths(ax, paths, halo_colour="white" if background == "depth" else "black")
+    ax.set_xlim(extent[0], extent[1])
+    ax.set_ylim(extent[2], extent[3])
     handles, labels = ax.get_legend_handles_labels()
     from matplotlib.lines import Line2D
 
@@ -278,6 +294,42 @@ def plot_paths(bathy, paths: dict, path, background: str = "depth", clusters=Non
                                              else "feature-space clusters")
     ax.set_title(title, fontsize=11)
     return _save(fig, path, overwrite)
+
+
+def _polygons(geom):
+    """The exterior rings (n, 2) of a shapely (Multi)Polygon."""
+    if geom is None or geom.is_empty:
+        return []
+    polys = list(geom.geoms) if hasattr(geom, "geoms") else [geom]
+    return [np.asarray(p.exterior.coords) for p in polys if hasattr(p, "exterior")]
+
+
+def _draw_field(ax, field, corridors, points):
+    """No-go zones (red, hatched; their buffer dashed), the operating area (black outline),
+    the drift corridors (translucent) and the launch/recovery points."""
+    from matplotlib.patches import Polygon as MplPolygon
+
+    for name, geom in (corridors or {}).items():
+        for i, ring in enumerate(_polygons(geom)):
+            ax.add_patch(MplPolygon(ring, closed=True, fc="#ffd54f", ec="#b8860b", lw=0.6,
+                                    alpha=0.35, zorder=3,
+                                    label=None if i else f"drift corridor ({name})"))
+    if field is not None:
+        for i, ring in enumerate(_polygons(field.forbidden)):
+            ax.add_patch(MplPolygon(ring, closed=True, fc="#d62728", ec="#8b0000", lw=1.0,
+                                    alpha=0.45, hatch="//", zorder=4,
+                                    label=None if i else "no-go zone"))
+        if field.forbidden is not None and field.buffer_m > 0:
+            buffered = field.forbidden.buffer(field.buffer_m)
+            for i, ring in enumerate(_polygons(buffered)):
+                ax.plot(ring[:, 0], ring[:, 1], color="#8b0000", lw=0.9, ls="--", zorder=4,
+                        label=None if i else f"zone buffer ({field.buffer_m:g} m)")
+        for i, ring in enumerate(_polygons(field.area)):
+            ax.plot(ring[:, 0], ring[:, 1], color="black", lw=1.4, zorder=4,
+                    label=None if i else "operating area")
+    for label, xy in (points or {}).items():
+        ax.plot([xy[0]], [xy[1]], marker="P", ms=12, color="#ff7f0e", mec="black", zorder=7,
+                ls="none", label=label)
 
 
 # ---------------------------------------------------------------------------------------------

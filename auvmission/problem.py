@@ -11,6 +11,7 @@ from .constraints import Constraints
 from .errors import InputError, PlanningError
 from .legs import sample_leg
 from .metrics import evaluate_path
+from .routing import Router
 
 #: Default expansion distance: budget / EXPANSION_BUDGET_DIVISOR, but at least
 #: EXPANSION_MIN_CELLS cells and at most the vehicle's maximum leg length. For the paper's 2500 m
@@ -34,7 +35,11 @@ _REASON_TEXT = {
     "no_bathymetry": "on land or in nodata",
     "too_shallow": "too shallow for the survey altitude and the minimum operating depth",
     "too_deep": "deeper than the vehicle's rated depth allows",
+    "in_no_go_zone": "inside a no-go zone's buffer or outside the operating area",
+    "drift": "too close to unsurveyed, shallow or deep seafloor for the position uncertainty",
 }
+#: Cells searched around a refused launch or recovery point for the nearest flyable one.
+NEAREST_SEARCH_CELLS = 400
 
 
 def default_expansion_m(budget_m: float, cell_size_m: float, max_leg_m: float | None = None) -> float:
@@ -96,7 +101,12 @@ class SurveyProblem:
     sample_spacing_m: float | None = None  # feature sampling along legs; default the cell size
     #: the operating area and no-go zones (:class:`auvmission.field.FieldGeometry`), or None
     field_geometry: object = None
+    #: (2,) projected x, y where the dive must end (within ``recover_radius_m``); None: anywhere
+    recover: np.ndarray | None = None
+    recover_radius_m: float | None = None  # default: the vehicle's waypoint tolerance
     constraints: object = field(default=None, repr=False)
+    #: the transit router (:class:`auvmission.planners.routing.Router`) when there is a recovery
+    router: object = field(default=None, repr=False, compare=False)
     #: sentences saying why the bathymetry may not resolve this survey (:func:`check_resolution`)
     warnings: list = field(default_factory=list, repr=False, compare=False)
 
@@ -130,29 +140,87 @@ class SurveyProblem:
                                            along_default_m=self.budget_m)
         if self.start is not None:
             self.start = np.asarray(self.start, dtype=float).reshape(2)
-            self.check_start(self.start)
+            self.check_start(self.start, "launch")
+        if self.recover is not None:
+            self.recover = np.asarray(self.recover, dtype=float).reshape(2)
+            if self.recover_radius_m is None:
+                self.recover_radius_m = float(self.vehicle.waypoint_tolerance_m)
+            if not (np.isfinite(self.recover_radius_m) and self.recover_radius_m >= 0):
+                raise InputError(f"--recover-radius {self.recover_radius_m!r}: give a distance "
+                                 ">= 0 in metres")
+            self.check_start(self.recover, "recovery point", along_m=self.budget_m)
+            self.router = Router(self, goal=self.recover, source=self.start)
+            if self.start is not None and not np.isfinite(self.router.to_go(self.start)[0]):
+                raise PlanningError(
+                    "no checked way leads from the launch to the recovery point (the vehicle's "
+                    "limits, the zones or the area cut them apart); move one of them")
+            self.constraints.set_recovery(self.router.to_go, self.budget_m)
 
     # ------------------------------------------------------------------ helpers for planners
+    def transit_router(self) -> Router:
+        """The router of the transits from the launch and back to recovery (built once)."""
+        if self.router is None:
+            self.router = Router(self, goal=self.recover, source=self.start)
+        return self.router
+
     @property
     def cell_size(self) -> float:
         return self.bathymetry.cell_size
 
-    def check_start(self, xy):
-        """Raise PlanningError saying why ``xy`` cannot be a start."""
+    def check_start(self, xy, what: str = "start", along_m: float = 0.0):
+        """Raise PlanningError saying why ``xy`` cannot be a start (the launch; ``what`` and the
+        distance flown by then, ``along_m``, for the recovery point), and naming the nearest
+        flyable point."""
         b = self.bathymetry
         x, y = float(xy[0]), float(xy[1])
         x0, y0, x1, y1 = b.bounds
         if not (x0 <= x <= x1 and y0 <= y <= y1):
             raise PlanningError(
-                f"start ({x:.1f}, {y:.1f}) is outside the raster ({x0:.1f}..{x1:.1f} E, "
-                f"{y0:.1f}..{y1:.1f} N); give a start inside the survey area"
+                f"{what} ({x:.1f}, {y:.1f}) is outside the raster ({x0:.1f}..{x1:.1f} E, "
+                f"{y0:.1f}..{y1:.1f} N){self._nearest_text(xy, along_m)}; give a {what} inside "
+                "the survey area"
             )
-        if not self.constraints.state_valid(np.array([[x, y]]), along_m=0.0)[0]:
-            reason = self.constraints.state_reasons(np.array([[x, y]]), along_m=0.0)[0]
+        if not self.constraints.state_valid(np.array([[x, y]]), along_m=along_m)[0]:
+            reason = self.constraints.state_reasons(np.array([[x, y]]), along_m=along_m)[0]
             raise PlanningError(
-                f"start ({x:.1f}, {y:.1f}) is not usable: {_REASON_TEXT.get(reason, reason)} "
-                f"({reason}); give a start in water deep enough for the vehicle"
+                f"{what} ({x:.1f}, {y:.1f}) is not usable: {_REASON_TEXT.get(reason, reason)} "
+                f"({reason}){self._nearest_text(xy, along_m)}; give a {what} in water deep "
+                "enough for the vehicle"
             )
+
+    def nearest_flyable(self, xy, along_m: float = 0.0):
+        """The valid cell centre nearest ``xy`` for the vehicle after ``along_m`` metres (within
+        :data:`NEAREST_SEARCH_CELLS` cells), or None."""
+        b = self.bathymetry
+        r, c = b.xy_to_rc(float(xy[0]), float(xy[1]))
+        k = NEAREST_SEARCH_CELLS
+        r0, r1 = max(int(r) - k, 0), min(int(r) + k + 1, b.rows)
+        c0, c1 = max(int(c) - k, 0), min(int(c) + k + 1, b.cols)
+        if r0 >= r1 or c0 >= c1:
+            r0, r1, c0, c1 = 0, b.rows, 0, b.cols
+        rr, cc = np.meshgrid(np.arange(r0, r1), np.arange(c0, c1), indexing="ij")
+        rr, cc = rr.ravel(), cc.ravel()
+        keep = b.valid[rr, cc]
+        px, py = b.rc_to_xy(rr[keep], cc[keep])
+        pts = np.column_stack([px, py])
+        if not len(pts):
+            return None
+        order = np.argsort(np.hypot(*(pts - np.asarray(xy, dtype=float)).T), kind="stable")
+        for s in range(0, len(order), 4096):
+            cand = pts[order[s:s + 4096]]
+            ok = self.constraints.state_valid(cand, along_m=along_m)
+            if ok.any():
+                return cand[int(np.argmax(ok))]
+        return None
+
+    def _nearest_text(self, xy, along_m) -> str:
+        q = self.nearest_flyable(xy, along_m)
+        if q is None:
+            return "; no flyable point was found near it"
+        lon, lat = self.bathymetry.xy_to_lonlat(np.array([q[0]]), np.array([q[1]]))
+        d = float(np.hypot(*(q - np.asarray(xy, dtype=float))))
+        return (f"; the nearest flyable point is {float(lat[0]):.6f}, {float(lon[0]):.6f} "
+                f"(E {q[0]:.1f}, N {q[1]:.1f}), {d:.0f} m away")
 
     def features_w(self, xy) -> np.ndarray:
         """Whitened features at points (n, d); NaN rows where there are none."""

@@ -28,8 +28,10 @@ import math
 
 import numpy as np
 
-from ..legs import n_pieces
-from .toolkit import TURN_MARGIN, pieces_valid
+from .legs import n_pieces, split_pieces
+
+#: Relative margin kept from the constraints' turn limit, so rounding never fails a planned turn.
+TURN_MARGIN = 1e-6
 
 #: Sharpest turn per chord (radians): a coarser polygon strays further from the vehicle's arc.
 MAX_CHORD_TURN = 0.5 * math.pi
@@ -178,3 +180,27 @@ def _target_legs_ok(cons, starts, headings, target, max_piece_m):
     starts = np.asarray(starts, dtype=float).reshape(-1, 2)
     return pieces_valid(cons, starts, np.broadcast_to(target, starts.shape), max_piece_m,
                         heading_in=headings)
+
+
+def pieces_valid(constraints, a, b, piece_m, heading_in=None, return_codes=False):
+    """Whether each leg ``a[i] -> b[i]``, flown in equal pieces of at most ``piece_m`` and
+    entered on ``heading_in[i]`` (NaN or None: no turn check), passes the motion checks (nothing
+    counted); with ``return_codes`` also the reason code of each leg's first failing piece."""
+    a = np.asarray(a, dtype=float).reshape(-1, 2)
+    b = np.asarray(b, dtype=float).reshape(-1, 2)
+    if len(a) == 0:
+        empty = np.zeros(0, dtype=bool)
+        return (empty, np.zeros(0, dtype=np.int64)) if return_codes else empty
+    p0, p1, leg, j = split_pieces(a, b, piece_m)
+    h = np.arctan2(b[:, 0] - a[:, 0], b[:, 1] - a[:, 1])[leg]  # collinear: no turn inside
+    first = j == 0
+    h[first] = np.nan if heading_in is None else \
+        np.broadcast_to(np.asarray(heading_in, dtype=float), (len(a),))[leg[first]]
+    codes = constraints.leg_codes(p0, p1, h)
+    bad = np.bincount(leg, weights=(codes != 0).astype(float), minlength=len(a)) > 0
+    if not return_codes:
+        return ~bad
+    leg_code = np.zeros(len(a), dtype=np.int64)
+    failing = np.flatnonzero(codes != 0)[::-1]  # the last write wins: the first failing piece
+    leg_code[leg[failing]] = codes[failing]
+    return ~bad, leg_code

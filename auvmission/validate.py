@@ -40,7 +40,9 @@ import numpy as np
 
 from . import formats
 from .bathymetry import Bathymetry
+from .corridor import exact_extremes
 from .errors import InputError
+from .field import Drift
 from .findings import ERROR, RULES, WARNING, Finding, Report
 from .formats import lint
 from .geo import from_lonlat, to_lonlat
@@ -73,6 +75,9 @@ class Profile:
     depth: np.ndarray  # vehicle depth (m)
     altitude: np.ndarray  # seafloor - vehicle depth
     leg: np.ndarray  # index of the waypoint each sample's leg ends at
+    drift_radius: np.ndarray | None = None  # navigation-drift radius r(s) (m)
+    shallowest: np.ndarray | None = None  # shallowest seafloor within r(s) (NaN: unknown)
+    deepest: np.ndarray | None = None  # deepest seafloor within r(s)
 
 
 def _pos(v) -> bool:
@@ -80,8 +85,10 @@ def _pos(v) -> bool:
 
 
 # ---------------------------------------------------------------------------- replay
-def validate(mission, bathymetry, vehicle, format_findings=None, source=None) -> Report:
-    """Replay ``mission`` over ``bathymetry`` for ``vehicle`` and return the :class:`Report`."""
+def validate(mission, bathymetry, vehicle, format_findings=None, source=None,
+             field=None) -> Report:
+    """Replay ``mission`` over ``bathymetry`` for ``vehicle`` and return the :class:`Report`;
+    ``field``: the operating area and no-go zones (:class:`auvmission.field.FieldGeometry`)."""
     wps = list(mission.waypoints)
     if len(wps) < 2:
         raise InputError("the mission has fewer than two waypoints; nothing to validate")
@@ -175,6 +182,15 @@ def validate(mission, bathymetry, vehicle, format_findings=None, source=None) ->
                            "profile asks for a {worst:.1f} % descent; the vehicle dives at most "
                            "{limit:.1f} %", worst="max")
 
+    # --- operating area, no-go zones and navigation drift
+    drift = Drift.of(vehicle)
+    radius = drift.radius(s)
+    profile.drift_radius = radius
+    findings += _field_findings(place, field, s, px, py, leg, radius)
+    if not drift.none:
+        findings += _drift_seafloor_findings(place, bathymetry, wps, s, px, py, leg, depth,
+                                             radius, vehicle, known, underwater, profile)
+
     # --- totals and endurance
     vertical = float(np.abs(np.diff(depth)).sum())
     horiz = float(s[-1]) if s.size else 0.0
@@ -216,6 +232,7 @@ def validate(mission, bathymetry, vehicle, format_findings=None, source=None) ->
         "endurance_used_pct": 100.0 * distance / usable if usable > 0 else float("inf"),
         "waypoints": len(wps),
         "samples": int(s.size),
+        "max_drift_radius_m": float(radius.max()) if s.size else 0.0,
     }
     order = {ERROR: 0, WARNING: 1}
     findings.sort(key=lambda f: (order.get(f.severity, 2),
@@ -223,8 +240,76 @@ def validate(mission, bathymetry, vehicle, format_findings=None, source=None) ->
     return Report(findings, totals, getattr(mission, "name", ""), vehicle.name, source, profile)
 
 
-def validate_file(path, bathymetry, vehicle, fmt=None, mission=None) -> Report:
-    """Read any supported mission file, lint it against the format rules, and replay it.
+def _field_findings(place, field, s, px, py, leg, radius) -> list:
+    """The track (turn arcs included, sampled every metre) against the operating area and the
+    no-go zones, exactly (shapely): on the track itself, and within the drift radius."""
+    if field is None or field.empty:
+        return []
+    xy = np.column_stack([px, py])
+    out = []
+    zc = field.zone_clearance(xy)
+    ac = field.area_clearance(xy)
+    out += place.runs("inside_no_go_zone", zc < 0, s, px, py, leg, -zc, field.buffer_m,
+                      "the track comes {worst:.1f} m inside a no-go zone's {limit:.1f} m buffer "
+                      "(more than the buffer: inside the zone) for {len:.0f} m", worst="max")
+    out += place.runs("outside_operating_area", ac < 0, s, px, py, leg, -ac, 0.0,
+                      "the track leaves the operating area by {worst:.1f} m for {len:.0f} m",
+                      worst="max")
+    need = np.minimum(zc, ac)
+    close = (need >= 0) & (need < radius)
+    out += place.runs("unsafe_within_drift", close, s, px, py, leg, radius - need, None,
+                      "a no-go zone's buffer or the area's boundary lies within the drift "
+                      "radius, up to {worst:.1f} m closer than the radius, for {len:.0f} m",
+                      worst="max")
+    return out
+
+
+def _drift_seafloor_findings(place, bathymetry, wps, s, px, py, leg, depth, radius, vehicle,
+                             known, underwater, profile) -> list:
+    """Within the drift radius of the track (checked every half cell): the seafloor known
+    everywhere, and on depth legs the minimum safe altitude over the shallowest of it. The
+    band of seafloor within the radius goes into the profile."""
+    step = max(bathymetry.cell_size / 2.0, 1e-9)
+    pick = np.flatnonzero(np.diff(np.floor(s / step), prepend=-1) > 0)
+    pick = pick[known[pick] & underwater[pick]]
+    if not pick.size:
+        return []
+    sh, dp, ok = exact_extremes(bathymetry, np.column_stack([px[pick], py[pick]]), radius[pick])
+    profile.shallowest = np.interp(s, s[pick], np.where(ok, sh, np.nan))
+    profile.deepest = np.interp(s, s[pick], np.where(ok, dp, np.nan))
+    unknown = np.zeros(s.size, dtype=bool)
+    unknown[pick[~ok]] = True
+    out = place.runs("unsafe_within_drift", unknown, s, px, py, leg, radius, None,
+                     "unsurveyed seafloor (nodata, or off the raster) lies within the drift "
+                     "radius of {worst:.1f} m for {len:.0f} m", worst="max")
+    modes = np.array([w.mode for w in wps])[leg[pick]]
+    alt = np.full(s.size, np.nan)
+    alt[pick] = np.where(ok & (modes == "depth"), sh - depth[pick], np.nan)
+    with np.errstate(invalid="ignore"):
+        low = alt < vehicle.min_safe_altitude_m
+    out += place.runs("unsafe_within_drift", low, s, px, py, leg, alt,
+                      vehicle.min_safe_altitude_m,
+                      "within the drift radius the shallowest seafloor leaves only {worst:.2f} m "
+                      "of altitude, below the minimum safe altitude {limit:.2f} m, for "
+                      "{len:.0f} m", worst="min")
+    # an altitude leg follows the seafloor where the vehicle really is: the deepest within the
+    # radius takes it deepest
+    deep_depth = np.full(s.size, np.nan)
+    alt_m = np.array([w.altitude_m if w.altitude_m is not None else np.nan for w in wps])
+    deep_depth[pick] = np.where(ok & (modes == "altitude"), dp - alt_m[leg[pick]], np.nan)
+    with np.errstate(invalid="ignore"):
+        too_deep = deep_depth > vehicle.max_depth_m + 1e-9
+    out += place.runs("unsafe_within_drift", too_deep, s, px, py, leg, deep_depth,
+                      vehicle.max_depth_m,
+                      "following the deepest seafloor within the drift radius takes the vehicle "
+                      "to {worst:.1f} m, beyond its rating {limit:.1f} m, for {len:.0f} m",
+                      worst="max")
+    return out
+
+
+def validate_file(path, bathymetry, vehicle, fmt=None, mission=None, field=None) -> Report:
+    """Read any supported mission file, lint it against the format rules, and replay it
+    (against ``field``'s operating area and no-go zones, when given).
 
     ``mission`` is the file already read (to avoid reading it twice)."""
     p = Path(path)
@@ -232,7 +317,8 @@ def validate_file(path, bathymetry, vehicle, fmt=None, mission=None) -> Report:
         mission = formats.read(p, fmt=fmt)
     name = mission.source_format or (formats.get(fmt).name if fmt else None)
     format_findings = lint.lint_file(p, name, vehicle) if name else []
-    return validate(mission, bathymetry, vehicle, format_findings=format_findings, source=str(p))
+    return validate(mission, bathymetry, vehicle, format_findings=format_findings, source=str(p),
+                    field=field)
 
 
 def _check_same_place(lat, lon, bathy):

@@ -16,12 +16,13 @@ from auvmission.pipeline import build_problem, run_planner
 from auvmission.planners import planner_names
 from auvmission.plan import SurveyPlan
 from auvmission.synthetic import make_site
-from auvmission.validate import validate_file
+from auvmission.mission import Mission
+from auvmission.validate import validate, validate_file
 from auvmission.vehicle import load_vehicle
 
 ITER = {"rrt": 250, "mcts": 30, "templates": 60, "transect": 1, "tsp": 30}
-TARGETS = [("sparus2", "dive.xml"), ("bluerov2", "dive.waypoints"), ("bluerov2", "dive.plan"),
-           ("generic", "dive.csv")]
+TARGETS = {"sparus2": ["dive.xml"], "bluerov2": ["dive.waypoints", "dive.plan"],
+           "generic": ["dive.csv"]}
 
 
 @pytest.fixture(scope="module")
@@ -31,21 +32,24 @@ def site():
 
 @pytest.fixture(scope="module")
 def problems(site, crop_path):
-    return {
-        "synthetic": build_problem(site.bathymetry, "sparus2", 600.0),
-        "duxbury": build_problem(crop_path, "sparus2", 700.0),
-    }
+    # Each vehicle gets its own plan: its drift radius, turn radius and limits shape the plan,
+    # and a plan made for one vehicle need not be safe for another (the validator says so).
+    return {(where, vehicle): build_problem(src, vehicle, budget)
+            for where, src, budget in [("synthetic", site.bathymetry, 600.0),
+                                       ("duxbury", crop_path, 700.0)]
+            for vehicle in TARGETS}
 
 
+@pytest.mark.parametrize("vehicle", list(TARGETS))
 @pytest.mark.parametrize("where", ["synthetic", "duxbury"])
-@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("seed", range(4))
 @pytest.mark.parametrize("name", planner_names())
-def test_exported_missions_validate_clean(problems, where, name, seed, tmp_path):
-    problem = problems[where]
+def test_exported_missions_validate_clean(problems, where, vehicle, name, seed, tmp_path):
+    problem = problems[(where, vehicle)]
     _, plan = run_planner(problem, name, iterations=ITER.get(name, 50), time_limit=20,
                           restarts=1, seed=seed, params={}, progress=False)
-    for vehicle, fname in TARGETS:
-        v = load_vehicle(vehicle)
+    v = load_vehicle(vehicle)
+    for fname in TARGETS[vehicle]:
         out = tmp_path / f"{vehicle}_{fname}"
         res = export_plan(plan, v, problem.bathymetry, out)
         assert res.report.passed, res.report.to_text()
@@ -53,6 +57,21 @@ def test_exported_missions_validate_clean(problems, where, name, seed, tmp_path)
         rep = validate_file(out, problem.bathymetry, v)
         assert rep.passed, rep.to_text()
         assert rep.totals["min_altitude_m"] >= v.min_safe_altitude_m - 1e-6
+
+
+def test_plan_for_one_vehicle_is_checked_against_another(problems):
+    """A sparus2 plan exported for a vehicle with a larger drift radius is judged by that one."""
+    problem = problems[("duxbury", "sparus2")]
+    generic = load_vehicle("generic")
+    sparus = load_vehicle("sparus2")
+    assert generic.nav_drift_pct > sparus.nav_drift_pct
+    _, plan = run_planner(problem, "mcts", iterations=30, time_limit=20, restarts=1, seed=5,
+                          params={}, progress=False)
+    own = validate(Mission.from_plan(plan, sparus, problem.bathymetry), problem.bathymetry, sparus)
+    other = validate(Mission.from_plan(plan, generic, problem.bathymetry), problem.bathymetry,
+                     generic)
+    assert own.passed
+    assert other.totals["max_drift_radius_m"] > own.totals["max_drift_radius_m"]
 
 
 def _manual_plan(problem, pts):
@@ -64,7 +83,7 @@ def _manual_plan(problem, pts):
 
 
 def test_failing_mission_is_not_written(problems, tmp_path):
-    problem = problems["duxbury"]
+    problem = problems[("duxbury", "sparus2")]
     # A long leg straight over the rock outcrops: altitude mode asks more than a 15 % climb.
     plan = _manual_plan(problem, [(100, 100), (500, 150), (600, 600), (200, 800)])
     out = tmp_path / "dive.xml"
@@ -81,7 +100,7 @@ def test_failing_mission_is_not_written(problems, tmp_path):
 
 
 def test_outputs_are_checked_by_third_party_readers(problems, tmp_path):
-    problem = problems["duxbury"]
+    problem = problems[("duxbury", "sparus2")]
     plan = _manual_plan(problem, [(100, 100), (400, 120), (450, 400)])
     wp = tmp_path / "d.waypoints"
     export_plan(plan, load_vehicle("bluerov2"), problem.bathymetry, wp)

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from auvmission.bathymetry import Bathymetry
+from auvmission.corridor import Corridor, exact_extremes
 from auvmission.errors import InputError
+from auvmission.field import Drift
 from auvmission.geo import to_lonlat
 from auvmission.mission import TERRAIN_SPLIT_FACTOR, Mission, MissionWaypoint
 from auvmission.plan import SurveyPlan
@@ -141,12 +143,30 @@ def test_long_legs_are_split(rov, sparus):
 def test_terrain_split_keeps_the_vehicle_near_survey_altitude(rov):
     r, c = np.mgrid[0:200, 0:200]
     b = bathy(20 + 0.3 * c)  # a 6 % slope: 60 m of relief along the leg
-    m = Mission.from_plan(plan((20, 50), (980, 50)), rov, b)
+    # Without navigation drift the bound holds over the nominal track itself.
+    exact = dataclasses.replace(rov, nav_drift_pct=0.0, initial_position_error_m=0.0)
+    m = Mission.from_plan(plan((20, 50), (980, 50)), exact, b)
     assert len(m.waypoints) > 4 + 960 // rov.max_leg_length_m
     for a, c2 in underwater_legs(m):
         _, _, sf = b.sample_segment((a.x, a.y), (c2.x, c2.y), 2.5)
         assert sf.max() - c2.depth_m <= TERRAIN_SPLIT_FACTOR * rov.survey_altitude_m + 0.5
-    assert_safe(m, b, rov)
+    assert_safe(m, b, exact)
+    # With drift, each depth leg keeps its altitude over the shallowest seafloor the vehicle
+    # may be over (within the drift radius, as the validator computes it), and sits higher
+    # over the nominal track than the split's bound only by the relief the drift adds.
+    md = Mission.from_plan(plan((50, 50), (950, 50)), rov, b)  # drift radius clear of the edges
+    drift = Drift.of(rov)
+    corridor = Corridor(b)
+    for a, c2 in underwater_legs(md):
+        xy, _, sf = b.sample_segment((a.x, a.y), (c2.x, c2.y), 2.5)
+        r = drift.radius(c2.along_track_m)
+        shallow, _, known = exact_extremes(b, xy, np.full(len(xy), r))
+        assert known.all()
+        assert c2.depth_m <= shallow.min() - rov.survey_altitude_m + 1e-6
+        band_shallow, _, _ = corridor.extremes(xy, r)
+        extra = sf.min() - min(sf.min(), np.nanmin(band_shallow))
+        assert sf.max() - c2.depth_m <= TERRAIN_SPLIT_FACTOR * rov.survey_altitude_m + extra + 0.5
+    assert_safe(md, b, rov)
     # the same leg over flat water needs no terrain split
     mf = Mission.from_plan(plan((20, 50), (980, 50)), rov, flat())
     assert len(mf.waypoints) < len(m.waypoints)

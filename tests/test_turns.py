@@ -1,4 +1,4 @@
-"""Turning manoeuvres (``planners.turns``): every leg of a manoeuvre, and the leg to the target
+"""Turning manoeuvres (``auvmission.turns``): every leg of a manoeuvre, and the leg to the target
 after it, pass the motion checks with the heading carried over, for three vehicles (Sparus II,
 BlueROV2 and a slow-turning vehicle), on flat water and over the synthetic site's terrain."""
 
@@ -11,7 +11,7 @@ from affine import Affine
 
 from auvmission.bathymetry import Bathymetry
 from auvmission.constraints import Constraints, angle_diff, heading_of
-from auvmission.planners import turns
+from auvmission import turns
 from auvmission.planners.base import Termination, get_planner
 from auvmission.pipeline import build_problem
 from auvmission.synthetic import make_site

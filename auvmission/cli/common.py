@@ -71,7 +71,9 @@ def area_option(func):
         metavar="AREA",
         help=(
             "Area of interest: 'xmin,ymin,xmax,ymax' in the raster's CRS, 'lonlat:W,S,E,N' in "
-            "degrees, or a GeoJSON polygon file (lon/lat). Cells outside it are not used."
+            "degrees (the raster is cropped to it), or a polygon file: GeoJSON (lon/lat) or a "
+            "QGroundControl .plan's inclusion fence, which is also the operating area no part "
+            "of the track, turn arcs included, may leave."
         ),
     )(func)
 
@@ -100,3 +102,29 @@ def crs_option(func=None, *, flag: str = "--crs"):
         )(f)
 
     return deco(func) if func is not None else deco
+
+
+def field_options(func):
+    """``--launch``, ``--recover``, ``--recover-radius``, ``--avoid`` and ``--avoid-buffer``:
+    where the dive starts and ends, and what it must keep clear of (one definition for plan,
+    export and evaluate)."""
+    opts = [
+        click.option("--launch", default=None, metavar="LAT,LON|E,N",
+                     help="Where the dive starts: LAT,LON in degrees or E,N in the raster's CRS. "
+                     "Default: the informative start."),
+        click.option("--recover", default=None, metavar="LAT,LON|E,N|launch",
+                     help="Where the dive must end (within --recover-radius), or 'launch'. The "
+                     "whole track, the way back included, fits the budget."),
+        click.option("--recover-radius", type=float, default=None, metavar="M",
+                     help="How near the recovery point the dive must end (m). Default: the "
+                     "vehicle's waypoint tolerance."),
+        click.option("--avoid", multiple=True, metavar="ZONES",
+                     help="No-go zones: a GeoJSON file of polygons (lon/lat), or a "
+                     "QGroundControl .plan (its exclusion fence). Repeatable."),
+        click.option("--avoid-buffer", type=float, default=None, metavar="M",
+                     help="Clearance kept from the no-go zones (m). Default: the vehicle's "
+                     "zone_buffer_m."),
+    ]
+    for opt in reversed(opts):
+        func = opt(func)
+    return func

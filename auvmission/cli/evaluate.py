@@ -9,6 +9,7 @@ from .common import (
     area_option,
     crs_option,
     echo_warnings,
+    field_options,
     handle_errors,
     overwrite_option,
     values_option,
@@ -88,6 +89,7 @@ def _numbers(text, flag, kind=float, example="1000,2500,5000,10000"):
 @click.option("--k-sweep", default="5,10,20", show_default=True, metavar="K1,K2,...",
               help="Other Ks at which the held-out M_K / L_B is also reported.")
 @click.option("--no-figures", is_flag=True, default=False, help="Write only the JSON and Markdown.")
+@field_options
 @area_option
 @values_option
 @crs_option
@@ -95,7 +97,8 @@ def _numbers(text, flag, kind=float, example="1000,2500,5000,10000"):
 @handle_errors
 def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat, iterations,
              time_limit, restarts, transects, jobs, seed, params, eval_centres, eval_fits, k_sweep,
-             output, no_figures, area, values, raster_crs, overwrite):
+             output, no_figures, launch, recover, recover_radius, avoid, avoid_buffer, area,
+             values, raster_crs, overwrite):
     """Run every planner --runs times over BATHY and compare them with the mean of --transects
     random transects (L_B): writes results.json, results.md and the figures into -o FOLDER, and
     prints the tables.
@@ -123,7 +126,9 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
     check_results_folder(output, overwrite, sweep=sweep)
     spec = ProblemSpec(bathy=bathy, vehicle=vehicle, budget_m=budget or max(blist or [1.0]),
                        features=features, habitat=habitat, area=area, values=values,
-                       crs=raster_crs, seed=seed)
+                       crs=raster_crs, seed=seed, launch=launch, recover=recover,
+                       recover_radius_m=recover_radius, avoid=list(avoid) or None,
+                       avoid_buffer_m=avoid_buffer)
     problem = spec.build()  # at the largest budget of a sweep
     if sweep:
         warnings = []

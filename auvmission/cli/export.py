@@ -11,6 +11,7 @@ from .common import (
     area_option,
     crs_option,
     echo_warnings,
+    field_options,
     handle_errors,
     overwrite_option,
     values_option,
@@ -49,23 +50,27 @@ from .common import (
               "a feature raster from `auvmission features`, or an encoder model .pt.")
 @click.option("--plan-out", default=None, type=click.Path(dir_okay=False),
               help="One-step export: also save the plan (GeoJSON) here.")
+@field_options
 @area_option
 @values_option
 @crs_option(flag="--bathy-crs")
 @overwrite_option
 @handle_errors
 def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, force, budget,
-           planner, iterations, time_limit, restarts, seed, features, plan_out, area, values,
-           raster_crs, overwrite):
+           planner, iterations, time_limit, restarts, seed, features, plan_out, launch, recover,
+           recover_radius, avoid, avoid_buffer, area, values, raster_crs, overwrite):
     """Write SOURCE as VEHICLE's mission file, after replaying it against the bathymetry.
 
     SOURCE is a survey plan (.geojson from `auvmission plan`; its bathymetry is found from the
     plan, or given with --bathy) or, for a one-step export, the bathymetry raster itself (with
-    --budget and --planner). A mission that fails
-    validation is not written (exit code 3, the report printed) unless --force.
+    --budget and --planner, and --launch, --recover, --avoid and --area as for `plan`). The
+    replay checks the operating area and no-go zones the plan was made with (or those given
+    with --area and --avoid). A mission that fails validation is not written (exit code 3, the
+    report printed) unless --force.
     """
     from ..errors import InputError, ValidationFailed
     from ..export import export_plan, is_plan_file
+    from ..field import field_geometry
     from ..io import check_output
     from ..plan import SurveyPlan, plan_bathymetry
     from ..problem import check_resolution
@@ -76,13 +81,23 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
     if plan_out:
         check_output(plan_out, overwrite)
     opts = {"crs": csv_crs} if csv_crs else {}
+    field = None
     if is_plan_file(source):
+        for flag, given in (("--launch", launch), ("--recover", recover),
+                            ("--recover-radius", recover_radius)):
+            if given is not None:
+                raise InputError(f"{flag} applies when planning; {source} is a plan already "
+                                 "(plan again with it, or export the bathymetry in one step)")
         plan = SurveyPlan.load(source)
         bathy = plan_bathymetry(plan, source, bathy_path, values=values, crs=raster_crs,
                                 warn=lambda w: echo_warnings([w]))
         if plan.budget_m:
             echo_warnings(check_resolution(float(plan.budget_m), bathy.cell_size,
                                            (plan.params or {}).get("expansion_m")))
+        if avoid or area is not None:
+            buffer_m = prof.zone_buffer_m if avoid_buffer is None else avoid_buffer
+            field = field_geometry(bathy.crs, area=area, avoid=list(avoid) or None,
+                                   buffer_m=buffer_m)
     else:
         if budget is None:
             raise InputError(f"{source}: not a plan (.geojson); for a one-step export from "
@@ -90,7 +105,9 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
         from ..pipeline import build_problem, run_planner
 
         problem = build_problem(source, prof, budget, features=features, area=area,
-                                values=values, crs=raster_crs, seed=seed)
+                                values=values, crs=raster_crs, seed=seed, launch=launch,
+                                recover=recover, recover_radius_m=recover_radius,
+                                avoid=list(avoid) or None, avoid_buffer_m=avoid_buffer)
         echo_warnings(problem.warnings)
         _, plan = run_planner(problem, planner, iterations=iterations, time_limit=time_limit,
                               restarts=restarts, seed=seed, params={}, progress=True)
@@ -100,7 +117,7 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
             click.echo(f"plan written to {plan_out}")
     try:
         res = export_plan(plan, prof, bathy, output, fmt=fmt, vertical_mode=vertical_mode,
-                          force=force, overwrite=overwrite, **opts)
+                          force=force, overwrite=overwrite, field=field, **opts)
     except ValidationFailed as exc:
         click.echo(exc.report.to_text())
         click.echo(f"error: {exc}", err=True)
@@ -114,6 +131,11 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
     click.echo(f"  waypoints       {len(m.waypoints)}")
     click.echo(f"  length          {t['horizontal_m']:.0f} m along track "
                f"({t['distance_m']:.0f} m with the dive and the surfacing)")
+    if plan.transit_length_m > 0:
+        click.echo(f"  survey/transit  {plan.survey_length_m:.0f} m survey, "
+                   f"{plan.transit_length_m:.0f} m transit (plan)")
+    if t.get("max_drift_radius_m"):
+        click.echo(f"  drift radius    up to {t['max_drift_radius_m']:.1f} m (checked within it)")
     click.echo(f"  duration        {t['duration_s'] / 60:.1f} min")
     if depths:
         click.echo(f"  depth range     {min(depths):.1f} - {max(depths):.1f} m (commanded)")

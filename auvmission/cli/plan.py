@@ -9,6 +9,7 @@ from .common import (
     area_option,
     crs_option,
     echo_warnings,
+    field_options,
     handle_errors,
     overwrite_option,
     values_option,
@@ -40,9 +41,10 @@ def _pair(text, what):
               help="'geometric' (slope, aspect, TRI, depth), 'encoded' (an autoencoder trained on "
               "this site) or a feature raster from `auvmission features`.")
 @click.option("--start", default=None, metavar="E,N",
-              help="Start in the raster's CRS (metres). Default: the informative start.")
+              help="The launch in the raster's CRS (metres): another spelling of --launch.")
 @click.option("--start-latlon", default=None, metavar="LAT,LON",
-              help="Start in WGS 84 degrees (instead of --start).")
+              help="The launch in WGS 84 degrees: another spelling of --launch.")
+@field_options
 @click.option("--iterations", type=int, default=None,
               help="Iterations per start (templates: candidates). Default: the planner's own "
               "(10000; templates 1000) unless --time-limit is given.")
@@ -65,8 +67,9 @@ def _pair(text, what):
 @crs_option
 @overwrite_option
 @handle_errors
-def plan(bathy, vehicle, budget, planner, features, start, start_latlon, iterations, time_limit,
-         restarts, expansion, seed, habitat, params, output, area, values, raster_crs, overwrite):
+def plan(bathy, vehicle, budget, planner, features, start, start_latlon, launch, recover,
+         recover_radius, avoid, avoid_buffer, iterations, time_limit, restarts, expansion, seed,
+         habitat, params, output, area, values, raster_crs, overwrite):
     """Plan a survey over BATHY that explores its feature space within --budget metres, flyable
     by --vehicle, and save it as GeoJSON (-o plan.geojson).
 
@@ -88,7 +91,9 @@ def plan(bathy, vehicle, budget, planner, features, start, start_latlon, iterati
     ll = _pair(start_latlon, "--start-latlon") if start_latlon is not None else None
     problem = build_problem(bathy, vehicle, budget, features=features, area=area, values=values,
                             crs=raster_crs, start=s, start_latlon=ll, expansion_m=expansion,
-                            habitat=habitat, seed=seed)
+                            habitat=habitat, seed=seed, launch=launch, recover=recover,
+                            recover_radius_m=recover_radius, avoid=list(avoid) or None,
+                            avoid_buffer_m=avoid_buffer)
     echo_warnings(problem.warnings)
     result, survey = run_planner(problem, planner, iterations=iterations, time_limit=time_limit,
                                  restarts=restarts, seed=seed, params=kw, progress=True)
@@ -102,7 +107,9 @@ def plan(bathy, vehicle, budget, planner, features, start, start_latlon, iterati
     rows = [
         ("planner", planner),
         ("status", result.status),
-        ("length", f"{result.length_m:.0f} m of {budget:g} m"),
+        ("length", f"{result.length_m:.0f} m of {budget:g} m"
+                   + (f" ({survey.survey_length_m:.0f} m survey, {survey.transit_length_m:.0f} m "
+                      "transit)" if survey.transit_length_m > 0 else "")),
         ("M_PD", f"{m['m_pd']:.3f}  (diversity, higher is better)"),
         ("M_K", f"{held['m_k']:.3f} ± {held['m_k_std']:.3f} held-out over {n} fits; "
                 f"{m['m_k']:.3f} in-sample  (feature-space coverage, lower is better)"),

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
+import numpy as np
 
 from ..plan import SurveyPlan, is_survey_plan, plan_bathymetry
 from .common import (
@@ -19,6 +20,13 @@ from .common import (
 FULL_RASTER_MAX_CELLS = 4_000_000
 #: Margin around the path when the raster is read in part (m).
 CROP_MARGIN_M = 1000.0
+
+
+def _zoomed(xy, margin: float = 0.25, least_m: float = 200.0):
+    """(xmin, xmax, ymin, ymax) of the path plus a margin on every side."""
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    pad = np.maximum((hi - lo) * margin, least_m)
+    return (lo[0] - pad[0], hi[0] + pad[0], lo[1] - pad[1], hi[1] + pad[1])
 
 
 class _LonLat:
@@ -70,7 +78,8 @@ def _read_bathy(path, ll, values, crs):
               show_default=True,
               help="Map background: hillshaded depths, or the feature-space clusters.")
 @click.option("--vehicle", default=None,
-              help="Vehicle profile for --kind profile (default: the one the file names).")
+              help="Vehicle profile for --kind profile and for the drift corridor on the map "
+              "(default: the one the file names).")
 @click.option("--format", "fmt", default=None,
               help="Mission format when the extension does not tell (cola2, mavlink, csv, ...).")
 @click.option("--features", default="geometric", show_default=True,
@@ -79,12 +88,15 @@ def _read_bathy(path, ll, values, crs):
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed of the feature space (clusters).")
 @click.option("--title", default=None, help="Figure title.")
+@click.option("--zoom", is_flag=True, default=False,
+              help="Map: show the path's surroundings only (its extent plus a margin), not the "
+              "whole raster.")
 @values_option
 @crs_option
 @overwrite_option
 @handle_errors
 def plot(plan_or_mission, bathy_path, output, kind, background, vehicle, fmt, features, seed,
-         title, values, raster_crs, overwrite):
+         title, zoom, values, raster_crs, overwrite):
     """Draw PLAN_OR_MISSION (a plan from `auvmission plan`, or any mission file) over the
     bathymetry: a map (depths or clusters), its dive profile or its feature-distance map."""
     import numpy as np
@@ -164,7 +176,24 @@ def plot(plan_or_mission, bathy_path, output, kind, background, vehicle, fmt, fe
         click.echo(f"feature-distance map drawn in {output}")
         return
     clusters = space.cluster_raster(feats) if background == "clusters" else None
+    field = plan.field_geometry() if plan is not None else None
+    points, corridors = {}, {}
+    if plan is not None:
+        if plan.launch is not None:
+            points["launch"] = plan.launch
+        if plan.recover is not None and (plan.launch is None or
+                                         np.hypot(*np.subtract(plan.recover, plan.launch)) > 1):
+            points["recovery"] = plan.recover
+    vname = vehicle or file_vehicle
+    if vname:
+        from ..field import Drift, drift_corridor
+        from ..vehicle import load_vehicle
+
+        corridor = drift_corridor(xy, Drift.of(load_vehicle(vname)))
+        if corridor is not None:
+            corridors[name] = corridor
     plot_paths(bathy, {name: xy}, output, background=background, clusters=clusters,
                n_clusters=space.n_clusters_ if space is not None else None,
-               title=title, overwrite=overwrite)
+               title=title, overwrite=overwrite, field=field, corridors=corridors, points=points,
+               view=_zoomed(xy) if zoom else None)
     click.echo(f"map drawn in {output}")

@@ -8,7 +8,6 @@ import click
 
 from .common import (
     crs_option,
-    echo_warnings,
     handle_errors,
     overwrite_option,
     values_option,
@@ -30,21 +29,32 @@ from .common import (
               help="Also write the report as JSON here.")
 @click.option("--profile", "profile_path", default=None, type=click.Path(dir_okay=False),
               help="Also draw the dive profile (PNG) with the findings marked.")
+@click.option("--area", default=None, metavar="POLYGON",
+              help="Operating area (GeoJSON polygon, or a QGroundControl .plan's inclusion "
+              "fence) the track, turn arcs included, must stay in. Default for a plan: its own.")
+@click.option("--avoid", multiple=True, metavar="ZONES",
+              help="No-go zones (GeoJSON polygons, or a .plan's exclusion fence); repeatable. "
+              "Default for a plan: its own.")
+@click.option("--avoid-buffer", type=float, default=None, metavar="M",
+              help="Clearance kept from the no-go zones (m). Default: the plan's, else the "
+              "vehicle's zone_buffer_m.")
 @values_option
 @crs_option
 @overwrite_option
 @handle_errors
-def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, values, raster_crs,
-             overwrite):
+def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, area, avoid,
+             avoid_buffer, values, raster_crs, overwrite):
     """Replay MISSION_FILE (any mission file, or a plan from `auvmission plan`, turned into the
     vehicle's mission as `export` would) against the bathymetry and the vehicle before a dive.
 
     Checks seafloor clearance (minimum safe altitude, grounding), rated and operating depths,
-    climb and dive inclines, turns, leg lengths, endurance and the rules the vehicle's own
-    software enforces. Exit code 0: pass (warnings allowed); 1: fail; 2: unusable input.
+    climb and dive inclines, turns, leg lengths, endurance, the operating area and no-go zones
+    (--area, --avoid), everything within the navigation-drift radius of the track, and the rules
+    the vehicle's own software enforces. Exit code 0: pass (warnings allowed); 1: fail; 2: unusable input.
     """
     from .. import formats
     from ..errors import InputError
+    from ..field import field_geometry
     from ..io import atomic_write, check_output
     from ..mission import Mission
     from ..plan import SurveyPlan, is_survey_plan, plan_bathymetry
@@ -55,19 +65,27 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, va
         if out:
             check_output(out, overwrite)
     prof = load_vehicle(vehicle)
+
+    def given_field(crs, default_buffer):
+        if not avoid and area is None:
+            return None
+        buffer_m = default_buffer if avoid_buffer is None else avoid_buffer
+        return field_geometry(crs, area=area, avoid=list(avoid) or None, buffer_m=buffer_m)
+
     if fmt is None and is_survey_plan(mission_file):
         plan = SurveyPlan.load(mission_file)
-        bathy = plan_bathymetry(plan, mission_file, bathy_path, values=values, crs=raster_crs,
-                                warn=lambda w: echo_warnings([w]))
+        bathy = plan_bathymetry(plan, mission_file, bathy_path, values=values, crs=raster_crs)
+        field = given_field(bathy.crs, prof.zone_buffer_m) or plan.field_geometry()
         mission = Mission.from_plan(plan, prof, bathy)
-        report = validate(mission, bathy, prof, source=str(mission_file))
+        report = validate(mission, bathy, prof, source=str(mission_file), field=field)
     else:
         if bathy_path is None:
             raise InputError(f"{mission_file}: validating a mission file needs the bathymetry of "
                              "the dive site: add --bathy BATHY.tif")
         mission = formats.read(mission_file, fmt=fmt)
         bathy = bathymetry_for_mission(mission, bathy_path, values=values, crs=raster_crs)
-        report = validate_file(mission_file, bathy, prof, fmt=fmt, mission=mission)
+        report = validate_file(mission_file, bathy, prof, fmt=fmt, mission=mission,
+                               field=given_field(bathy.crs, prof.zone_buffer_m))
     click.echo(report.to_text())
     if json_path:
         with atomic_write(json_path, overwrite) as fh:

@@ -76,6 +76,11 @@ class ProblemSpec:
     start_latlon: tuple | None = None
     expansion_m: float | None = None
     seed: int = 0
+    launch: str | None = None
+    recover: str | None = None
+    recover_radius_m: float | None = None
+    avoid: list | None = None
+    avoid_buffer_m: float | None = None
 
     def build(self, **override):
 

@@ -243,6 +243,8 @@ class PlanResult:
     metrics: dict = field(default_factory=dict)
     #: the planner's per-run state (e.g. InfoMCTS's search tree), for inspection; not saved
     run_state: object = field(default=None, repr=False, compare=False)
+    #: "survey" or "transit" for every leg (None: all survey)
+    leg_kinds: list | None = None
 
     @property
     def length_m(self) -> float:
@@ -276,6 +278,8 @@ class Planner:
         rng = np.random.default_rng(seed)
         with problem.constraints.tally() as rejections, _single_thread_blas():
             result = self._plan(problem, stop, rng)
+            if getattr(problem, "recover", None) is not None and len(result.path) >= 2:
+                finish_at_recovery(problem, result)
         result.rejections = rejections
         result.timing.setdefault("wall_s", stop.elapsed_s)
         if len(result.path) < 2:
@@ -289,6 +293,39 @@ class Planner:
 
     def _plan(self, problem, stop, rng) -> PlanResult:  # pragma: no cover - abstract
         raise NotImplementedError
+
+
+#: Legs a plan may lose from its end when no checked way back is found from there.
+MAX_BACK_OFF_LEGS = 8
+
+
+def finish_at_recovery(problem, result) -> None:
+    """End ``result``'s path at the problem's recovery point: unless it already ends within
+    ``recover_radius_m`` of it, append the checked way back (:meth:`Router.way_back`, transit
+    legs), dropping the last survey legs when none fits from their end (at most
+    :data:`MAX_BACK_OFF_LEGS`). PlanningError when no way back fits the budget."""
+    path = np.asarray(result.path, dtype=float)
+    kinds = list(result.leg_kinds or ["survey"] * (len(path) - 1))
+    goal, radius = problem.recover, float(problem.recover_radius_m)
+    if np.hypot(*(path[-1] - goal)) <= radius + 1e-9:
+        result.leg_kinds = kinds
+        return
+    for drop in range(0, min(MAX_BACK_OFF_LEGS, len(path) - 2) + 1):
+        keep = path[:len(path) - drop]
+        cost = float(np.hypot(*np.diff(keep, axis=0).T).sum())
+        h = float(np.arctan2(*(keep[-1] - keep[-2]))) if len(keep) >= 2 else None
+        back = problem.router.way_back(keep[-1], heading=h, along=cost,
+                                       budget_left=problem.budget_m - cost)
+        if back is not None:
+            result.path = np.vstack([keep, back])
+            result.leg_kinds = kinds[:len(keep) - 1] + ["transit"] * len(back)
+            result.info["way_back_m"] = float(np.hypot(*np.diff(np.vstack([keep[-1:], back]),
+                                                              axis=0).T).sum())
+            result.info["legs_dropped_for_the_way_back"] = drop
+            return
+    raise PlanningError(
+        f"no checked way back to the recovery point fits the {problem.budget_m:g} m budget "
+        f"from the end of the plan; raise --budget, move --recover nearer, or widen the area")
 
 
 def _single_thread_blas():

@@ -25,7 +25,7 @@ The method of the paper's "Cluster-TSP" section:
    otherwise.
 6. Turns. The route arrives at each node on the heading of its last piece, and the next leg may
    need a sharper turn than the vehicle's turn rule allows (up to a reversal). Such a turn is
-   flown as a manoeuvre (:func:`.turns.turn_towards`: a polygonal arc of chords the turn check
+   flown as a manoeuvre (:func:`auvmission.turns.turn_towards`: a polygonal arc of chords the turn check
    accepts, the shorter way round when it is flyable, else the other way), which lengthens the
    leg. The budget accounts for it exactly: after a solve, each arc of the route gets the length
    actually flown on it (its manoeuvre included) as its cost and the route is solved again
@@ -82,8 +82,7 @@ from scipy import ndimage
 from ..legs import angle_diff, split_pieces
 from .base import Param, Planner, PlanResult, Status, register
 from .start import choose_start
-from .toolkit import pieces_valid
-from .turns import turn_needed, turn_towards
+from ..turns import pieces_valid, turn_needed, turn_towards
 
 GEOMETRIC_NOTE = (
     "clusters of geometric features are spatially noisy (many small scattered regions); the paper "
@@ -160,6 +159,12 @@ class _TSPRun:
             p, problem, self.labels, self.n_clusters, self.state_ok, min_cells, start_rc,
             self.start_cluster, rng)
         self.piece_m = min(float(problem.expansion_m), float(cons.max_leg_length_m))
+        # with a recovery point the route ends there: node 1, in no cluster
+        self.end_node = None
+        if getattr(problem, "recover", None) is not None:
+            self.end_node = 1
+            self.nodes_xy = np.vstack([problem.recover[None, :], self.nodes_xy])
+            self.nodes_cl = np.concatenate([[-1], self.nodes_cl]).astype(np.int64)
         self.pts = (np.vstack([start[None, :], self.nodes_xy]) if len(self.nodes_xy)
                     else start[None, :])
         self.length_m, self.via = _arc_matrix(cons, self.pts, self.piece_m)
@@ -203,7 +208,8 @@ class _TSPRun:
             self.time_limits.append(time_limit)
             arc_m = self.length_m + self.extra_m
             route, n_sol, objs, self.solver_status = _solve(
-                arc_m, self.nodes_cl, self.banned, self.budget_dm, time_limit, self.sol_limit)
+                arc_m, self.nodes_cl, self.banned, self.budget_dm, time_limit, self.sol_limit,
+                self.end_node)
             self.n_solutions += n_sol
             round_objs.extend(objs)
             # the solver's objective less the penalties of the clusters it skips
@@ -232,9 +238,12 @@ class _TSPRun:
                 break
             self.extra_m[a_idx, b_idx] = flown_m - self.length_m[a_idx, b_idx]
             refinements += 1
-        # A route whose manoeuvres still overrun the budget loses its last nodes.
+        # A route whose manoeuvres still overrun the budget loses its last nodes (before the
+        # recovery point, which it keeps).
         path, route, leg_of_wp, trimmed = _trim_to_budget(path, route, leg_of_wp,
-                                                          self.problem.budget_m)
+                                                          self.problem.budget_m,
+                                                          self.cons, self.pts, self.via,
+                                                          self.piece_m, self.end_node)
         turns = [t for t in turns if t["leg"] < len(route) - 1]
         visited = _clusters_on_path(self.problem, self.labels, path)
         return {"score": (len(visited), -_length(path)), "visited": visited, "path": path,
@@ -291,7 +300,7 @@ class _TSPRun:
                     "reason": reason, "action": "detour",
                     "via": self.via[a, b].round(2).tolist()})
         visited = _clusters_on_path(self.problem, self.labels, path)
-        targeted = sorted({int(self.nodes_cl[n - 1]) for n in route[1:]})
+        targeted = sorted({int(self.nodes_cl[n - 1]) for n in route[1:]} - {-1})
         unreached = [k for k in range(self.n_clusters) if k not in visited]
         turns = kept["turns"]
         info = {
@@ -328,8 +337,12 @@ class _TSPRun:
             info["note"] = GEOMETRIC_NOTE
         reward = len(visited) / self.n_clusters if self.n_clusters else 0.0
         status = Status.EXACT_SOLUTION if not unreached else Status.APPROXIMATE_SOLUTION
+        kinds = None
+        if self.end_node is not None and len(route) >= 2 and route[-1] == self.end_node:
+            last = len(route) - 2  # the route's last leg, to the recovery point, is a transit
+            kinds = ["transit" if k == last else "survey" for k in kept["leg_of_wp"]]
         return PlanResult(path=path, status=status, iterations=self.n_solutions, reward=reward,
-                          rewards=[reward], info=info)
+                          rewards=[reward], info=info, leg_kinds=kinds)
 
     def _unreached_reasons(self, unreached) -> dict:
         """Why each unreached cluster was not visited ("no_region", "no_valid_point",
@@ -533,31 +546,35 @@ def _reach_from_start(length_m, banned):
     return dijkstra(csr_matrix(w), directed=True, indices=0)
 
 
-def _solve(length_m, nodes_cl, banned, budget_dm, time_limit_s, solution_limit):
-    """Open set-TSP from node 0 over nodes 1..n (one disjunction per cluster type)."""
+def _solve(length_m, nodes_cl, banned, budget_dm, time_limit_s, solution_limit, end_node=None):
+    """Set-TSP from node 0 over nodes 1..n (one disjunction per cluster type; nodes of cluster
+    -1 are in none): open (a dummy end reached at no cost from every node) or, with
+    ``end_node``, ending there (OR-Tools' fixed end depot; its last arc counts)."""
     from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 
     n = length_m.shape[0]  # depot + candidate nodes
-    end = n
+    size = n if end_node is not None else n + 1
+    end = end_node if end_node is not None else n
     big = budget_dm + 1  # infeasible within the distance dimension
-    cost = np.full((n + 1, n + 1), big, dtype=np.int64)
+    cost = np.full((size, size), big, dtype=np.int64)
     dm = _dm(np.where(np.isfinite(length_m), length_m, 0.0))
     cost[:n, :n] = np.where(np.isfinite(length_m) & (dm <= budget_dm), dm, big)
     for b in banned:
         cost[:, b] = big
         cost[b, :] = big
-    cost[:, end] = 0  # the route ends anywhere
-    cost[end, :] = 0
+    if end_node is None:
+        cost[:, end] = 0  # the route ends anywhere
+        cost[end, :] = 0
     cost[:, 0] = big  # never back to the start
     np.fill_diagonal(cost, 0)
 
-    manager = pywrapcp.RoutingIndexManager(n + 1, 1, [0], [end])
+    manager = pywrapcp.RoutingIndexManager(size, 1, [0], [end])
     routing = pywrapcp.RoutingModel(manager)
     transit = routing.RegisterTransitMatrix(cost.tolist())  # indexed by node, no Python callback
     routing.SetArcCostEvaluatorOfAllVehicles(transit)
     routing.AddDimension(transit, 0, budget_dm, True, "distance")
     penalty = 2 * budget_dm + 1  # skipping a cluster costs more than any route within budget
-    for k in np.unique(nodes_cl):
+    for k in np.unique(nodes_cl[nodes_cl >= 0]):
         members = [int(i) + 1 for i in np.flatnonzero(nodes_cl == k) if int(i) + 1 not in banned]
         if members:
             routing.AddDisjunction([manager.NodeToIndex(m) for m in members], penalty, 1)
@@ -588,6 +605,8 @@ def _solve(length_m, nodes_cl, banned, budget_dm, time_limit_s, solution_limit):
         while not routing.IsEnd(index):
             route.append(manager.IndexToNode(index))
             index = solution.Value(routing.NextVar(index))
+        if end_node is not None:
+            route.append(int(end_node))
     return route, n_sol[0], objs, status
 
 
@@ -638,12 +657,20 @@ def _route_path(cons, pts, route, via, piece_m):
     return path, leg_of, flown, arrive, manoeuvres
 
 
-def _trim_to_budget(path, route, leg_of_wp, budget_m):
-    """Drop the route's last nodes (and their legs) until the path is within ``budget_m``.
+def _trim_to_budget(path, route, leg_of_wp, budget_m, cons=None, pts=None, via=None,
+                    piece_m=None, end_node=None):
+    """Drop the route's last nodes (and their legs) until the path is within ``budget_m``; with
+    ``end_node`` (the recovery point) the nodes before it, the route flown again to it.
 
     Returns (path, route, leg_of_wp, the dropped nodes, last first)."""
     trimmed = []
     leg_of_wp = np.asarray(leg_of_wp, dtype=np.int64)[:max(len(path) - 1, 0)]
+    if end_node is not None:
+        while len(route) > 2 and _length(path) > budget_m + 1e-9:
+            trimmed.append(int(route[-2]))
+            route = route[:-2] + route[-1:]
+            path, leg_of_wp, _, _, _ = _route_path(cons, pts, route, via, piece_m)
+        return path, route, leg_of_wp, trimmed
     while len(route) > 1 and _length(path) > budget_m + 1e-9:
         keep = np.flatnonzero(leg_of_wp < len(route) - 2)
         trimmed.append(int(route[-1]))

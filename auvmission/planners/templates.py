@@ -295,8 +295,9 @@ class TemplatePlacement(Planner):
                 )
         return n, shapes, min_scale, spacing, geom
 
-    def _draw(self, problem, rng, n, shapes, min_scale, spacing, geom):
-        """n random candidates: (corners list, description list)."""
+    def _draw(self, problem, rng, n, shapes, min_scale, spacing, geom, room=None):
+        """n random candidates: (corners list, description list). ``room(centres)``: the length
+        each candidate's template may have (default: the budget)."""
         budget = float(problem.budget_m)
         centres = problem.random_valid_xy(n, rng)
         if len(centres) < n:
@@ -306,9 +307,14 @@ class TemplatePlacement(Planner):
         mirror = rng.random(n) < 0.5
         scale = rng.uniform(min_scale, 1.0, n) if min_scale < 1.0 else np.ones(n)
         u_lines = rng.random(n)
+        space = np.full(n, budget) if room is None else room(centres)
         corners, desc = [], []
         for i in range(n):
-            length = scale[i] * budget
+            length = scale[i] * space[i]
+            if not length > 0:
+                corners.append(None)
+                desc.append(None)
+                continue
             shape = shapes[kind[i]]
             dc = geom.shortening_m  # each cut corner shortens the template by this much
             if shape == "broad_grid":
@@ -325,15 +331,20 @@ class TemplatePlacement(Planner):
             local = cut_corners(local, geom)
             corners.append(place(local, centres[i], bearing[i], bool(mirror[i])))
             d.update(bearing_deg=float(math.degrees(bearing[i])), mirror=bool(mirror[i]),
-                     corner_turns=geom.k,
-                     scale=float(scale[i]))
+                     corner_turns=geom.k, scale=float(scale[i]), length_m=float(length))
             desc.append(d)
         return corners, desc
 
     def _score(self, problem, corners):
-        """M_K of each candidate (inf where the pre-filter drops it; the first invalid point of
-        each dropped candidate counted by the constraints)."""
+        """M_K of each candidate (inf where the pre-filter drops it, or where there is none;
+        the first invalid point of each dropped candidate counted by the constraints)."""
         cons = problem.constraints
+        have = np.array([c is not None for c in corners])
+        if not have.all():
+            mk = np.full(len(corners), np.inf)
+            if have.any():
+                mk[have] = self._score(problem, [c for c in corners if c is not None])
+            return mk
         pts, starts = _sample_points(corners, float(problem.sample_spacing_m))
         n = len(corners)
         ok = cons.state_valid(pts)
@@ -378,7 +389,10 @@ class TemplatePlacement(Planner):
         cons = problem.constraints
         piece = piece_length_m(problem)
         corner = geom.min_leg_m
-        best_mk, best_path, best_desc = math.inf, np.empty((0, 2)), None
+        routes = problem.transit_router() if (problem.start is not None
+                                              or problem.recover is not None) else None
+        room = None if routes is None else (lambda c: self._room(problem, routes, c))
+        best_mk, best_path, best_desc, best_n_in = math.inf, np.empty((0, 2)), None, 0
         rewards = []
         done = 0
         n_prefiltered = n_checked = n_feasible = 0
@@ -388,23 +402,62 @@ class TemplatePlacement(Planner):
                 status = stop.status()
                 break
             m = min(BATCH, n_total - done)
-            corners, desc = self._draw(problem, rng, m, shapes, min_scale, spacing, geom)
+            corners, desc = self._draw(problem, rng, m, shapes, min_scale, spacing, geom, room)
             mk = self._score(problem, corners)
             done += m
             n_prefiltered += int(np.count_nonzero(~np.isfinite(mk)))
             for i in np.argsort(mk, kind="stable"):
                 if not (mk[i] < best_mk):
                     break
-                path = split_legs(corners[i], piece, corner)
                 n_checked += 1
+                path, n_in = self._fly(problem, routes, split_legs(corners[i], piece, corner))
+                if path is None:
+                    continue
                 ok, failures = cons.path_valid(path)
                 if ok:
                     n_feasible += 1
-                    best_mk, best_path, best_desc = float(mk[i]), path, desc[i]
+                    best_mk, best_path, best_desc, best_n_in = float(mk[i]), path, desc[i], n_in
                     rewards.append(best_mk)
                     break
                 cons.count([failures[0][1]])
         info = {"objective": "m_k (lower is better)", "candidates": done, "shapes": list(shapes),
                 "prefiltered": n_prefiltered, "checked": n_checked, "template": best_desc}
+        kinds = None
+        if best_n_in:
+            kinds = ["transit"] * best_n_in + ["survey"] * (len(best_path) - 1 - best_n_in)
         return PlanResult(path=best_path, status=status, iterations=done,
-                          reward=best_mk if best_desc else 0.0, rewards=rewards, info=info)
+                          reward=best_mk if best_desc else 0.0, rewards=rewards, info=info,
+                          leg_kinds=kinds)
+
+    @staticmethod
+    def _room(problem, routes, centres):
+        """The length a template centred at each of ``centres`` may have: the budget less the
+        estimated transits from the launch and back to recovery (through the centre)."""
+        room = np.full(len(centres), float(problem.budget_m))
+        if problem.start is not None:
+            room -= routes.from_launch(centres)
+        if problem.recover is not None:
+            room -= routes.to_go(centres)
+        return np.where(np.isfinite(room), room, 0.0)
+
+    @staticmethod
+    def _fly(problem, routes, template):
+        """The template with its checked transit from the launch in front (and, with a recovery
+        point, only if the estimated way back still fits the budget): (path, legs of transit),
+        or (None, 0) with the reason counted."""
+        if routes is None:
+            return template, 0
+        cons = problem.constraints
+        path, n_in = template, 0
+        if problem.start is not None:
+            lead = routes.way_from_launch(template[0])
+            if lead is None:
+                cons.count(["no_way_back"])
+                return None, 0
+            path, n_in = np.vstack([lead[:-1], template]), len(lead) - 1
+        if problem.recover is not None:
+            flown = float(np.hypot(*np.diff(path, axis=0).T).sum())
+            if flown + float(routes.to_go(path[-1:])[0]) > problem.budget_m:
+                cons.count(["no_way_back"])
+                return None, 0
+        return path, n_in

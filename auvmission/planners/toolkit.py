@@ -20,14 +20,13 @@ import math
 
 import numpy as np
 
-from ..legs import angle_diff, clamp_turn, sample_legs, split_pieces, unit, wrap
+from ..legs import angle_diff, clamp_turn, sample_legs, unit, wrap
 from ..reward import NearestTracker
+from ..turns import TURN_MARGIN, pieces_valid
 
 __all__ = ["AimPool", "TURN_MARGIN", "angle_diff", "centre_distances", "clamp_turn",
            "leg_features", "pieces_valid", "planned_max_turn", "sample_legs", "unit", "wrap"]
 
-#: Relative margin kept from the constraints' turn limit.
-TURN_MARGIN = 1e-6
 
 
 def planned_max_turn(constraints, length_m):
@@ -35,30 +34,6 @@ def planned_max_turn(constraints, length_m):
     ``length_m``: the constraints' limit less :data:`TURN_MARGIN` of it."""
     m = constraints.max_turn_rad(length_m) * (1.0 - TURN_MARGIN)
     return float(m) if np.ndim(m) == 0 else m
-
-
-def pieces_valid(constraints, a, b, piece_m, heading_in=None, return_codes=False):
-    """Whether each leg ``a[i] -> b[i]``, flown in equal pieces of at most ``piece_m`` and
-    entered on ``heading_in[i]`` (NaN or None: no turn check), passes the motion checks (nothing
-    counted); with ``return_codes`` also the reason code of each leg's first failing piece."""
-    a = np.asarray(a, dtype=float).reshape(-1, 2)
-    b = np.asarray(b, dtype=float).reshape(-1, 2)
-    if len(a) == 0:
-        empty = np.zeros(0, dtype=bool)
-        return (empty, np.zeros(0, dtype=np.int64)) if return_codes else empty
-    p0, p1, leg, j = split_pieces(a, b, piece_m)
-    h = np.arctan2(b[:, 0] - a[:, 0], b[:, 1] - a[:, 1])[leg]  # collinear: no turn inside
-    first = j == 0
-    h[first] = np.nan if heading_in is None else \
-        np.broadcast_to(np.asarray(heading_in, dtype=float), (len(a),))[leg[first]]
-    codes = constraints.leg_codes(p0, p1, h)
-    bad = np.bincount(leg, weights=(codes != 0).astype(float), minlength=len(a)) > 0
-    if not return_codes:
-        return ~bad
-    leg_code = np.zeros(len(a), dtype=np.int64)
-    failing = np.flatnonzero(codes != 0)[::-1]  # the last write wins: the first failing piece
-    leg_code[leg[failing]] = codes[failing]
-    return ~bad, leg_code
 
 
 def leg_features(problem, p0s, p1s, spacing_m, include_start: bool = False):

@@ -107,9 +107,43 @@ def random_transects(problem, n: int = 100, seed=0, max_tries: int | None = None
     return paths
 
 
+#: Line lengths tried per direction when the way back must fit too (fractions of the budget).
+RETURN_FRACTIONS = np.linspace(1.0, 0.1, 46)
+
+
+def _transects_with_return(problem, rng, max_tries, stop):
+    """One straight line from the launch (or a random start) in a random direction, as long as
+    the estimated way back to recovery still fits the budget after it: ``(paths, tries,
+    rejections)`` as :func:`sample_transects` (the way back itself is added by the planner's
+    contract)."""
+    c = problem.constraints
+    routes = problem.transit_router()
+    leg = step_length_m(problem)
+    budget = float(problem.budget_m)
+    lengths = budget * RETURN_FRACTIONS
+    tries = 0
+    with c.tally() as why:
+        while tries < max_tries and not (stop is not None and stop.timed_out()):
+            tries += 1
+            p0 = problem.start if problem.start is not None else problem.random_valid_xy(1, rng)[0]
+            bearing = float(rng.uniform(0.0, 2 * math.pi))
+            u = np.array([math.sin(bearing), math.cos(bearing)])
+            fits = lengths + routes.to_go(p0[None, :] + lengths[:, None] * u) <= budget
+            if not fits.any():
+                c.count(["no_way_back"])
+                continue
+            wp = _line_waypoints(p0, bearing, float(lengths[int(np.argmax(fits))]), leg)
+            valid, failures = c.path_valid(wp)
+            if valid:
+                return [wp], tries, why
+            c.count([failures[0][1]])
+    return [], tries, why
+
+
 @register
 class RandomTransect(Planner):
-    """One random straight transect of the budget's length (the paper's L_B baseline)."""
+    """One random straight transect of the budget's length (the paper's L_B baseline); with a
+    recovery point, as long as the way back still fits, the way back after it."""
 
     name = "transect"
     parameters = {
@@ -118,8 +152,11 @@ class RandomTransect(Planner):
 
     def _plan(self, problem, stop, rng) -> PlanResult:
         max_tries = self.params["max_tries"]
-        paths, tries, why = sample_transects(problem, 1, rng, max_tries=max_tries,
-                                             start=problem.start, stop=stop)
+        if problem.recover is not None:
+            paths, tries, why = _transects_with_return(problem, rng, max_tries, stop)
+        else:
+            paths, tries, why = sample_transects(problem, 1, rng, max_tries=max_tries,
+                                                 start=problem.start, stop=stop)
         if not paths:
             status = "time limit reached" if stop.timed_out() else "failed"
             raise PlanningError(

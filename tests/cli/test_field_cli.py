@@ -1,0 +1,188 @@
+"""Launch and recovery, the operating area, no-go zones and navigation drift through the real
+commands, on the 200 x 200 Duxbury crop: the one-step export a field team runs, the rules the
+validator adds (each with a crafted mission and its clean twin) and the refusals."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from cli_helpers import CROP, assert_clean_error, run
+from lxml import etree
+
+from auvmission.bathymetry import Bathymetry
+from auvmission.geo import to_lonlat
+from auvmission.plan import SurveyPlan
+
+
+@pytest.fixture(scope="module")
+def bathy():
+    return Bathymetry.open(CROP)
+
+
+def lonlat(bathy, x, y):
+    lon, lat = to_lonlat(bathy.crs, np.array([x]), np.array([y]))
+    return float(lat[0]), float(lon[0])
+
+
+def polygon_file(path, bathy, rings_xy, names=None):
+    feats = []
+    for i, ring in enumerate(rings_xy):
+        pts = [lonlat(bathy, x, y)[::-1] for x, y in ring]
+        feats.append({"type": "Feature", "properties": {"name": (names or [f"zone {i}"])[i]},
+                      "geometry": {"type": "Polygon", "coordinates": [pts + [pts[0]]]}})
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
+    return path
+
+
+def box(x, y, w, h):
+    return [(x, y), (x + w, y), (x + w, y + h), (x, y + h)]
+
+
+@pytest.fixture(scope="module")
+def site(bathy, tmp_path_factory):
+    """The crop's corner coordinates, a launch, a no-go zone and an operating area."""
+    folder = tmp_path_factory.mktemp("field")
+    x0, y0, x1, y1 = bathy.bounds
+    launch_xy = (x0 + 500.0, y0 + 500.0)
+    zones = polygon_file(folder / "zones.geojson", bathy,
+                         [box(x0 + 560, y0 + 560, 120, 120)], ["moorings"])
+    area = polygon_file(folder / "area.geojson", bathy, [box(x0 + 60, y0 + 60, 880, 880)])
+    lat, lon = lonlat(bathy, *launch_xy)
+    return {"folder": folder, "x0": x0, "y0": y0, "launch": f"{lat:.7f},{lon:.7f}",
+            "launch_xy": np.array(launch_xy), "zones": zones, "area": area}
+
+
+@pytest.fixture(scope="module")
+def dive(site):
+    """The issue's command on the crop: one-step export with launch, recovery and a zone."""
+    out = site["folder"] / "dive.xml"
+    res = run("export", CROP, "--vehicle", "sparus2", "--budget", 800, "--launch", site["launch"],
+              "--recover", "launch", "--avoid", site["zones"], "--area", site["area"],
+              "--iterations", 300, "--restarts", 1, "-o", out,
+              "--plan-out", site["folder"] / "plan.geojson")
+    assert res.exit_code == 0, res.output
+    return out, res
+
+
+def test_one_step_export_with_launch_recovery_and_zones(site, dive, bathy):
+    out, res = dive
+    assert "validation: PASS" in res.output and "transit" in res.output
+    root = etree.parse(str(out)).getroot()
+    assert root[0].tag == "version" and root[0].text == "2.0"
+    steps = root.findall("mission_step")
+    kinds = [s.find("maneuver").get("type") for s in steps]
+    assert kinds[0] == "goto" and "section" in kinds and kinds[-1] == "goto"
+    first = steps[0].find("maneuver")
+    lat0, lon0 = float(first.findtext("final_latitude")), float(first.findtext("final_longitude"))
+    want = [float(v) for v in site["launch"].split(",")]
+    assert abs(lat0 - want[0]) < 1e-7 and abs(lon0 - want[1]) < 1e-7
+    plan = SurveyPlan.load(site["folder"] / "plan.geojson")
+    assert plan.transit_length_m > 0 and plan.length_m <= 800 + 1e-3
+    assert np.hypot(*(plan.waypoints[-1] - plan.waypoints[0])) <= 3.0 + 1e-6
+    fg = plan.field_geometry()
+    assert fg is not None and fg.zones and fg.area is not None and fg.buffer_m == 10.0
+    # the file, checked on its own with the same zones and area, passes
+    res2 = run("validate", out, "--bathy", CROP, "--vehicle", "sparus2", "--avoid",
+               site["zones"], "--area", site["area"])
+    assert res2.exit_code == 0, res2.output
+    # and the plan's own record is applied when the plan is validated
+    res3 = run("validate", site["folder"] / "plan.geojson", "--vehicle", "sparus2")
+    assert res3.exit_code == 0, res3.output
+
+
+def _csv_mission(path, bathy, pts_xy, depth=None):
+    """A CSV mission through ``pts_xy`` (altitude legs, or depth legs at ``depth``)."""
+    rows = []
+    for i, (x, y) in enumerate(pts_xy):
+        lat, lon = lonlat(bathy, x, y)
+        rows.append({"seq": i, "lat": f"{lat:.9f}", "lon": f"{lon:.9f}", "crs": "EPSG:4326",
+                     "mode": "depth" if depth is not None else "altitude",
+                     "depth_m": "" if depth is None else depth,
+                     "altitude_m": 3.0 if depth is None else "", "speed_m_s": 1.0,
+                     "kind": "survey"})
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    return path
+
+
+@pytest.mark.parametrize("rule, pts, extra", [
+    ("inside_no_go_zone", [(520, 620), (720, 620)], ["--avoid", "zones"]),
+    ("outside_operating_area", [(100, 500), (20, 500), (20, 400)], ["--area", "area"]),
+    ("unsafe_within_drift", [(520, 545), (720, 545)], ["--avoid", "zones"]),
+])
+def test_each_new_rule_fires_and_its_clean_twin_passes(site, bathy, tmp_path, rule, pts, extra):
+    x0, y0 = site["x0"], site["y0"]
+    opts = [e if e.startswith("--") else str(site[e]) for e in extra]
+    bad = _csv_mission(tmp_path / "bad.csv", bathy, [(x0 + a, y0 + b) for a, b in pts])
+    res = run("validate", bad, "--bathy", CROP, "--vehicle", "sparus2", "--json",
+              tmp_path / "r.json", *opts)
+    assert res.exit_code == 1, res.output
+    rules = {f["rule"] for f in json.loads((tmp_path / "r.json").read_text())["findings"]}
+    assert rule in rules, res.output
+    twin = _csv_mission(tmp_path / "twin.csv", bathy,
+                        [(x0 + 300, y0 + 300), (x0 + 400, y0 + 300), (x0 + 400, y0 + 380)])
+    res = run("validate", twin, "--bathy", CROP, "--vehicle", "sparus2", *opts)
+    assert res.exit_code == 0, res.output
+
+
+def test_drift_sees_unsurveyed_seafloor_beside_the_track(tmp_path):
+    # a hole of nodata 10 m beside a leg: fine without drift, unsafe with it
+    with_hole = tmp_path / "hole.tif"
+    import rasterio
+
+    with rasterio.open(CROP) as src:
+        z = src.read(1)
+        prof = src.profile
+    z[95:105, 95:105] = -9999.0
+    prof.update(nodata=-9999.0)
+    with rasterio.open(with_hole, "w", **prof) as dst:
+        dst.write(z, 1)
+    b = Bathymetry.open(with_hole)
+    x0, y0, _, _ = b.bounds
+    cx = x0 + 100 * 5.0
+    cy = y0 + (200 - 100) * 5.0
+    mission = _csv_mission(tmp_path / "m.csv", b, [(cx - 200, cy - 35), (cx + 200, cy - 35)])
+    res = run("validate", mission, "--bathy", with_hole, "--vehicle", "sparus2", "--json",
+              tmp_path / "r.json")
+    findings = json.loads((tmp_path / "r.json").read_text())["findings"]
+    assert [f for f in findings if f["rule"] == "unsafe_within_drift"], res.output
+    assert not [f for f in findings if f["rule"] == "seafloor_unknown"]
+
+
+def test_launch_on_land_is_refused_with_the_nearest_flyable_point(site, tmp_path):
+    res = run("plan", CROP, "--vehicle", "sparus2", "--budget", 500, "--launch", "10,10",
+              "-o", tmp_path / "p.geojson")
+    assert_clean_error(res, "outside the raster", "nearest flyable point")
+    res = run("plan", CROP, "--vehicle", "sparus2", "--budget", 500, "--launch",
+              f"{site['x0'] + 600},{site['y0'] + 600}", "--avoid", site["zones"],
+              "-o", tmp_path / "p.geojson")
+    assert_clean_error(res, "in_no_go_zone", "nearest flyable point")
+    assert not (tmp_path / "p.geojson").exists()
+
+
+def test_a_qgroundcontrol_geofence_is_read_as_zones(site, bathy, tmp_path):
+    x0, y0 = site["x0"], site["y0"]
+    ring = [lonlat(bathy, x0 + a, y0 + b) for a, b in box(560, 560, 120, 120)]
+    plan = {"fileType": "Plan", "version": 1, "groundStation": "QGroundControl",
+            "mission": {"version": 2, "items": []}, "rallyPoints": {"version": 2, "points": []},
+            "geoFence": {"version": 2, "circles": [],
+                         "polygons": [{"inclusion": False, "version": 1,
+                                       "polygon": [list(p) for p in ring]}]}}
+    fence = tmp_path / "fence.plan"
+    fence.write_text(json.dumps(plan))
+    bad = _csv_mission(tmp_path / "bad.csv", bathy, [(x0 + 520, y0 + 620), (x0 + 720, y0 + 620)])
+    res = run("validate", bad, "--bathy", CROP, "--vehicle", "sparus2", "--avoid", fence)
+    assert res.exit_code == 1 and "inside_no_go_zone" in res.output
+
+
+def test_bad_zone_file_is_one_line(site, tmp_path):
+    p = tmp_path / "z.geojson"
+    p.write_text(json.dumps({"type": "Point", "coordinates": [-70.7, 42.2]}))
+    res = run("plan", CROP, "--vehicle", "sparus2", "--budget", 500, "--avoid", p,
+              "-o", tmp_path / "p.geojson")
+    assert_clean_error(res, "z.geojson", "polygons")
