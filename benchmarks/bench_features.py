@@ -11,9 +11,10 @@ seamless because each copy is mirrored), then times, median of ``--repeats`` run
 * ``gdaldem slope -alg Horn``, ``gdaldem aspect -alg Horn`` and ``gdaldem TRI -alg Wilson`` on the
   same file (uncompressed GeoTIFF outputs, gdaldem's default).
 
-Writes ``benchmarks/results/features.json`` and prints each ratio ours / (sum of the three gdaldem
-runs). Needs ``gdaldem`` on the PATH (Debian: ``apt-get install -y gdal-bin``); without it only our
-timings are recorded.
+Writes ``benchmarks/results/features.json`` (``files``: the sizes of our two outputs and the
+layout of the compressed one) and prints each ratio ours / (sum of the three gdaldem runs). Needs
+``gdaldem`` on the PATH (Debian: ``apt-get install -y gdal-bin``); without it only our timings
+are recorded.
 
     python benchmarks/bench_features.py [--size 4096] [--repeats 5]
 """
@@ -113,10 +114,17 @@ def main(argv=None):
         out = tmp / "features.tif"
         ours["tiled_file_s"], ours["tiled_file_runs"] = median_time(
             lambda: write_geometric_tiled(src, out, overwrite=True, progress=False), args.repeats)
+        with rasterio.open(out) as ds:
+            prof = ds.profile
+        files = {"tiled_file_bytes": out.stat().st_size,
+                 "tiled_file_layout": {k: prof.get(k) for k in
+                                       ("compress", "interleave", "blockxsize", "blockysize")}}
         ours["tiled_file_uncompressed_s"], ours["tiled_file_uncompressed_runs"] = median_time(
             lambda: write_geometric_tiled(src, out, overwrite=True, progress=False, compress=None),
             args.repeats)
         result["ours"] = ours
+        files["tiled_file_uncompressed_bytes"] = out.stat().st_size
+        result["files"] = files
         print(f"ours: arrays {ours['arrays_s']:.3f} s, tiled file {ours['tiled_file_s']:.3f} s "
               f"(deflate), {ours['tiled_file_uncompressed_s']:.3f} s (uncompressed)")
 

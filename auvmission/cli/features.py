@@ -6,7 +6,13 @@ import time
 
 import click
 
-from .common import area_option, crs_option, handle_errors, overwrite_option, values_option
+from .common import (
+    area_option,
+    crs_option,
+    handle_errors,
+    overwrite_option,
+    values_option,
+)
 
 
 def _summary(path, names, shape, n_valid, seconds, notes, how) -> list[str]:
@@ -39,8 +45,11 @@ def _summary(path, names, shape, n_valid, seconds, notes, how) -> list[str]:
               metavar="N", help="Tile size in cells for streaming large rasters (geometric kind).")
 @click.option("--compress", type=click.Choice(["deflate", "zstd", "none"]), default="deflate",
               show_default=True,
-              help="Compression of the streamed GeoTIFF: deflate (readable everywhere), zstd "
-              "(faster; needs GDAL 2.3+), none (fastest, largest).")
+              help="Compression of OUT.tif, lossless (the values are the same whatever it is): "
+              "deflate, level 1 with no predictor, compressed by GDAL on every CPU (readable by "
+              "any GDAL); zstd, level 1 (about 4x faster to compress than deflate, a slightly "
+              "larger file; needs GDAL 2.3+ to read); none (fastest, largest). The file is tiled "
+              "(512 x 512 blocks) and band-interleaved.")
 @click.option("--model", "model_path", default=None, metavar="model.pt",
               help="Trained encoder to use with --kind encoded.")
 @click.option("--train", is_flag=True, default=False,
@@ -113,7 +122,7 @@ def features(bathy, output, area, values, raster_crs, kind, tile, compress, mode
         fr = encoded.encoded_features(b, model)
         if model_out:
             model.save(model_out, overwrite)
-    fr.save(output, overwrite)
+    fr.save(output, overwrite, compress=None if compress == "none" else compress)
     lines = _summary(output, fr.names, fr.shape, int(fr.valid.sum()), time.perf_counter() - t0,
                      list(b.notes), "in memory")
     if kind == "encoded" and model_out:

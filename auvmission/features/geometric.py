@@ -38,10 +38,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..bathymetry import ValueStats, decide_values, metadata_hint
-from ..errors import BathymetryError, FeatureError
-from ..io import atomic_path, check_output
-from .raster import FeatureRaster
+from ..bathymetry import Bathymetry, ValueStats, decide_values, metadata_hint
+from ..errors import BathymetryError, FeatureError, InputError
+from ..geo import crs_to_string, parse_crs
+from ..io import atomic_path, check_output, sha256_file
+from .raster import FeatureRaster, check_compress, gtiff_options
 
 NAMES = ["depth_m", "slope_deg", "aspect_north", "aspect_east", "tri_m"]
 KIND = "geometric"
@@ -195,8 +196,6 @@ def _needs_whole_load(src) -> bool:
     if src.width < 3 or src.height < 3:
         return True
     try:
-        from ..geo import parse_crs
-
         crs = parse_crs(src.crs.to_wkt())
     except Exception:
         return True
@@ -209,36 +208,71 @@ def _windows(rows: int, cols: int, tile: int):
             yield r0, c0, min(tile, rows - r0), min(tile, cols - c0)
 
 
-def _read_depth(src, r0, c0, h, w, nodata, decided):
-    """Depth (float64, NaN invalid) of a window, read exactly as Bathymetry.open reads it."""
+def _read_depth_into(src, out, r0, c0, nodata, decided) -> bool:
+    """Read the window of ``out``'s shape at (r0, c0) into ``out`` as depths (float64, NaN invalid).
+
+    Exactly as Bathymetry.open reads a raster: non-finite cells and the nodata value are invalid,
+    elevations are negated, and depths <= 0 (land) are invalid. True when any cell is valid.
+    """
     from rasterio.windows import Window
 
-    arr = src.read(1, window=Window(c0, r0, w, h)).astype(np.float64)
-    invalid = ~np.isfinite(arr)
-    if nodata is not None and np.isfinite(nodata):
-        invalid |= arr == nodata
-    arr[invalid] = np.nan
+    h, w = out.shape
+    out[...] = src.read(1, window=Window(c0, r0, w, h))     # to float64, exact
     if decided == "elevation":
-        arr = -arr
+        np.negative(out, out=out)
     with np.errstate(invalid="ignore"):
-        arr[~(arr > 0)] = np.nan  # land and invalid (Bathymetry: depth <= 0 is not navigable)
-    return arr
+        ok = out > 0                                         # NaN and land (depth <= 0) are not
+    ok &= out < np.inf
+    if nodata is not None and np.isfinite(nodata):
+        # out == -nodata exactly where the file holds nodata (negation is exact)
+        ok &= out != (-float(nodata) if decided == "elevation" else float(nodata))
+    bad = np.logical_not(ok, out=ok)
+    out[bad] = np.nan
+    return not bad.all()
 
 
-def _decide_values_streaming(src, nodata, values, tile, path):
-    """Scan the raster once to decide elevation/depth exactly as Bathymetry.open does."""
+def _prefetched(pool, fn, items):
+    """``fn(item)`` for each of ``items`` in order, each one computed on ``pool`` while the caller
+    handles the one before (one job at a time: ``fn`` may use a dataset a thread at a time)."""
+    nxt = pool.submit(fn, items[0]) if items else None
+    for i in range(len(items)):
+        cur = nxt.result()
+        if i + 1 < len(items):
+            nxt = pool.submit(fn, items[i + 1])
+        yield cur
+
+
+def _scan_window(src, win, nodata):
+    """Valid values of one window as float64 (what ValueStats.add works on), and whether the
+    window holds NaN while the raster declares no nodata value."""
     from rasterio.windows import Window
+
+    r0, c0, h, w = win
+    a = src.read(1, window=Window(c0, r0, w, h))
+    ok = np.isfinite(a)
+    has_nan = False
+    if nodata is not None and np.isfinite(nodata):
+        ok &= a != nodata
+    elif nodata is None:
+        has_nan = bool(np.isnan(a).any())
+    return np.asarray(a[ok], dtype=np.float64), has_nan
+
+
+def _decide_values_streaming(src, nodata, values, tile, path, pool=None):
+    """Scan the raster once to decide elevation/depth exactly as Bathymetry.open does.
+
+    With a thread ``pool``, the next window is read on it while this one's values are counted.
+    """
+    wins = list(_windows(src.height, src.width, tile))
+
+    def job(win):
+        return _scan_window(src, win, nodata)
 
     stats = ValueStats()
     nan_unflagged = False
-    for r0, c0, h, w in _windows(src.height, src.width, tile):
-        a = src.read(1, window=Window(c0, r0, w, h))
-        ok = np.isfinite(a)
-        if nodata is not None and np.isfinite(nodata):
-            ok &= a != nodata
-        elif nodata is None and not nan_unflagged:
-            nan_unflagged = bool(np.isnan(a).any())
-        stats.add(a[ok])
+    for v, has_nan in (map(job, wins) if pool is None else _prefetched(pool, job, wins)):
+        nan_unflagged = nan_unflagged or has_nan
+        stats.add(v)
     if stats.n_valid == 0:
         raise BathymetryError(f"{path}: every cell is nodata; nothing to plan on")
     notes = ["NaN cells with no nodata value set were treated as nodata"] if nan_unflagged else []
@@ -247,18 +281,39 @@ def _decide_values_streaming(src, nodata, values, tile, path):
     return decided, notes
 
 
+def _tile_job(src, win, rows, cols, nodata, decided, res):
+    """Read one tile with its one-cell halo and compute its features.
+
+    Returns (features float32 (5, h, w), valid cells, whether any cell of the read window is a
+    valid depth).
+    """
+    r0, c0, h, w = win
+    rr0, cc0 = max(r0 - 1, 0), max(c0 - 1, 0)
+    rr1, cc1 = min(r0 + h + 1, rows), min(c0 + w + 1, cols)
+    zp = np.full((h + 2, w + 2), np.nan)  # the halo outside the raster stays NaN
+    inner = zp[rr0 - (r0 - 1):rr1 - (r0 - 1), cc0 - (c0 - 1):cc1 - (c0 - 1)]
+    any_depth = _read_depth_into(src, inner, rr0, cc0, nodata, decided)
+    out = np.empty((len(NAMES), h, w), dtype=np.float32)
+    _compute_interior(zp, out, res, res)
+    return out, int(np.isfinite(out).all(axis=0).sum()), any_depth
+
+
 def write_geometric_tiled(src_path, out_path, values: str = "auto", crs=None, tile: int = 1024,
                           overwrite: bool = False, progress: bool = True,
                           compress: str | None = "deflate") -> dict:
     """Compute the geometric features of a raster file tile by tile and stream them to a GeoTIFF.
 
     Each ``tile`` x ``tile`` block is read with a one-cell halo through rasterio windows, its
-    features are computed and written to a tiled, deflate-compressed float32 GeoTIFF with one band
-    per feature (band descriptions = :data:`NAMES`; ``compress=None`` writes it uncompressed,
-    deflate level 1 otherwise, since float features barely compress and level 6 costs several
-    times the computation), so memory stays at a few tiles whatever the
-    raster's size. The output is written atomically and equals
-    ``geometric_features(Bathymetry.open(src_path, values, crs)).save(out_path)`` cell for cell.
+    features are computed and written to a float32 GeoTIFF with one band per feature (band
+    descriptions = :data:`NAMES`), so memory stays at a few tiles whatever the raster's size.
+    The next tile is read and computed on a worker thread while GDAL compresses and writes the
+    previous one (numpy and GDAL release the GIL), and the source's SHA-256 is hashed alongside.
+    The layout and compression are those of :func:`~auvmission.features.raster.gtiff_options`:
+    tiled, band-interleaved, ``compress="deflate"`` (default) at level 1 with no predictor and
+    GDAL compressing on all CPUs, ``"zstd"``, ``"lzw"``, or ``None`` for uncompressed. The output
+    is written atomically and equals
+    ``geometric_features(Bathymetry.open(src_path, values, crs)).save(out_path)`` cell for cell
+    (bit for bit, whatever the compression).
 
     Rasters that must be transformed as a whole (a geographic CRS, which is reprojected to UTM;
     south-up or east-to-west grids, which are flipped) are loaded with ``Bathymetry.open`` and
@@ -274,12 +329,9 @@ def write_geometric_tiled(src_path, out_path, values: str = "auto", crs=None, ti
     from rasterio.windows import Window
     from tqdm import tqdm
 
-    from ..bathymetry import Bathymetry
-    from ..geo import crs_to_string, parse_crs
-    from ..io import sha256_file
-
     if tile < 16:
         raise FeatureError(f"tile size {tile} is too small; use at least 16 cells")
+    compress = check_compress(compress)
     src_path = Path(src_path)
     check_output(out_path, overwrite)
     whole = True
@@ -295,17 +347,18 @@ def write_geometric_tiled(src_path, out_path, values: str = "auto", crs=None, ti
     if whole:
         bathy = Bathymetry.open(src_path, values=values, crs=crs)
         fr = geometric_features(bathy)
-        fr.save(out_path, overwrite=overwrite)
+        fr.save(out_path, overwrite=overwrite, compress=compress)
         return {"path": str(out_path), "bands": list(NAMES), "shape": fr.shape,
                 "valid_cells": int(fr.valid.sum()), "streamed": False, "values": bathy.values,
                 "crs": bathy.crs_string, "notes": list(bathy.notes)}
 
     if values not in ("auto", "elevation", "depth"):
-        from ..errors import InputError
-
         raise InputError(f"--values must be auto, elevation or depth, not {values!r}")
-    sha = sha256_file(src_path)
-    with rasterio.open(src_path) as src:
+    # A worker reads the next window of the scan, then reads and computes the tile after the one
+    # being written; the other hashes the source meanwhile. Each job on ``src`` starts only after
+    # the previous one has finished, so ``src`` is never used by two threads at once (and the
+    # pool is shut down, waiting for its jobs, before ``src`` is closed).
+    with rasterio.open(src_path) as src, ThreadPoolExecutor(max_workers=2) as pool:
         rows, cols = src.height, src.width
         t = src.transform
         res = float(abs(t.a))
@@ -317,34 +370,27 @@ def write_geometric_tiled(src_path, out_path, values: str = "auto", crs=None, ti
                 f"{src_path}: the CRS's unit is {unit!r}; reproject to a metric CRS (e.g. UTM) first"
             )
         nodata = src.nodatavals[0]
-        decided, notes = _decide_values_streaming(src, nodata, values, tile, src_path)
-        block = 256 if min(rows, cols) >= 256 else 16
-        comp = {"compress": compress} if compress else {}
-        if compress and compress.lower() == "deflate":
-            comp["zlevel"] = 1
-        if compress:
-            comp["num_threads"] = _n_threads()  # GDAL compresses finished blocks in parallel
+        decided, notes = _decide_values_streaming(src, nodata, values, tile, src_path, pool)
+        sha_job = pool.submit(sha256_file, src_path)  # needed at the end only
         n_valid = 0
         any_depth = False
         with atomic_path(out_path, overwrite) as tmp:
             with rasterio.open(
                 tmp, "w", driver="GTiff", width=cols, height=rows, count=len(NAMES),
                 dtype="float32", crs=out_crs.to_wkt(), transform=transform,
-                nodata=float("nan"), tiled=True, blockxsize=block, blockysize=block,
-                bigtiff="if_safer", **comp,
+                nodata=float("nan"), **gtiff_options(rows, cols, compress),
             ) as dst:
                 wins = list(_windows(rows, cols, tile))
-                for r0, c0, h, w in tqdm(wins, desc="features", unit="tile", disable=not progress,
-                                         leave=False):
-                    rr0, cc0 = max(r0 - 1, 0), max(c0 - 1, 0)
-                    rr1, cc1 = min(r0 + h + 1, rows), min(c0 + w + 1, cols)
-                    zp = np.full((h + 2, w + 2), np.nan)
-                    dz = _read_depth(src, rr0, cc0, rr1 - rr0, cc1 - cc0, nodata, decided)
-                    any_depth = any_depth or bool(np.isfinite(dz).any())
-                    zp[rr0 - (r0 - 1):rr1 - (r0 - 1), cc0 - (c0 - 1):cc1 - (c0 - 1)] = dz
-                    out = np.empty((len(NAMES), h, w), dtype=np.float32)
-                    _compute_interior(zp, out, res, res)
-                    n_valid += int(np.isfinite(out).all(axis=0).sum())
+
+                def job(win):
+                    return _tile_job(src, win, rows, cols, nodata, decided, res)
+
+                done = _prefetched(pool, job, wins)
+                for (r0, c0, h, w), (out, n, found) in zip(
+                        tqdm(wins, desc="features", unit="tile", disable=not progress,
+                             leave=False), done):
+                    n_valid += n
+                    any_depth = any_depth or found
                     dst.write(out, window=Window(c0, r0, w, h))
                 if not any_depth:
                     raise BathymetryError(
@@ -353,7 +399,7 @@ def write_geometric_tiled(src_path, out_path, values: str = "auto", crs=None, ti
                     )
                 for i, name in enumerate(NAMES, start=1):
                     dst.set_band_description(i, name)
-                dst.update_tags(kind=KIND, source_sha256=sha)
+                dst.update_tags(kind=KIND, source_sha256=sha_job.result())
     return {"path": str(out_path), "bands": list(NAMES), "shape": (rows, cols),
             "valid_cells": n_valid, "streamed": True, "values": decided,
             "crs": crs_to_string(out_crs), "notes": notes}

@@ -74,6 +74,24 @@ def test_features_streams_and_matches_the_library(tmp_path):
     assert np.array_equal(got.data, ref.data, equal_nan=True)
 
 
+@pytest.mark.parametrize("compress, area", [("none", False), ("zstd", False), ("none", True)])
+def test_features_compress_option_is_lossless_streamed_and_in_memory(tmp_path, crop_values,
+                                                                      compress, area):
+    _, t = crop_values
+    extra = ["--area", f"{t.c + 100},{t.f - 400},{t.c + 400},{t.f - 100}"] if area else []
+    a, b = tmp_path / "default.tif", tmp_path / f"{compress}.tif"
+    for out, opts in ((a, []), (b, ["--compress", compress])):
+        res = run("features", CROP, "-o", out, "--tile", 64, "--no-progress", *extra, *opts)
+        assert res.exit_code == 0, res.output
+    with rasterio.open(a) as fa, rasterio.open(b) as fb:
+        assert fa.compression.name.lower() == "deflate"
+        got = fb.compression.name.lower() if fb.compression else "none"
+        assert got == compress
+        assert fa.descriptions == fb.descriptions == tuple(NAMES) and fa.tags() == fb.tags()
+        da, db = fa.read(), fb.read()
+    assert np.array_equal(da.view(np.uint32), db.view(np.uint32))
+
+
 def test_features_with_an_area_crops_in_memory(tmp_path, crop_values):
     _, t = crop_values
     x0, y1 = t.c, t.f

@@ -288,3 +288,91 @@ def test_tiled_uncompressed_output_is_identical(tmp_path):
     write_geometric_tiled(CROP, a, tile=64, progress=False)
     write_geometric_tiled(CROP, b, tile=100, progress=False, compress=None)
     assert np.array_equal(FeatureRaster.load(a).data, FeatureRaster.load(b).data, equal_nan=True)
+
+
+# ---------------------------------------------------------------------- compression and layout
+def _bits(a):
+    return np.ascontiguousarray(a, dtype=np.float32).view(np.uint32)
+
+
+def _relief(shape, seed=4):
+    """Elevations (negative down) with some relief, a nodata block and a NaN cell."""
+    rng = np.random.default_rng(seed)
+    z = -(30 + np.cumsum(rng.normal(0, 0.3, shape), axis=0)
+          + np.cumsum(rng.normal(0, 0.3, shape), axis=1))
+    z[100:110, 300:320] = -9999.0
+    z[5, 7] = np.nan
+    return z
+
+
+def test_default_output_is_compressed_readable_and_identical_to_uncompressed(tmp_path):
+    # 600 x 700 cells, 256-cell tiles: several tiles (pipelined), 512 x 512 blocks across them
+    src = _write(tmp_path / "z.tif", _relief((600, 700)), nodata=-9999.0)
+    a, b = tmp_path / "deflate.tif", tmp_path / "none.tif"
+    info_a = write_geometric_tiled(src, a, tile=256, progress=False)
+    info_b = write_geometric_tiled(src, b, tile=256, progress=False, compress=None)
+    assert info_a["valid_cells"] == info_b["valid_cells"] > 0
+    with rasterio.open(a) as fa, rasterio.open(b) as fb:
+        assert fa.compression is not None and fa.compression.name.lower() == "deflate"
+        assert fa.profile["compress"].lower() == "deflate"
+        assert fb.compression is None and "compress" not in fb.profile
+        for f in (fa, fb):
+            assert f.count == len(NAMES) and f.dtypes == ("float32",) * len(NAMES)
+            assert f.descriptions == tuple(NAMES) and np.isnan(f.nodata)
+            assert f.profile["tiled"] and f.block_shapes[0] == (512, 512)
+            assert f.interleaving.name.lower() == "band"
+        assert fa.crs == fb.crs and fa.transform == fb.transform
+        assert fa.tags() == fb.tags() and fa.tags()["kind"] == "geometric"
+        da, db = fa.read(), fb.read()
+    assert np.array_equal(_bits(da), _bits(db))  # lossless: bit for bit
+    ref = geometric_features(Bathymetry.open(src))
+    assert np.array_equal(_bits(da), _bits(ref.data))
+
+
+def test_tiled_int16_elevations_with_nodata_read_as_in_memory(tmp_path):
+    # integer elevations and an integer nodata value: the streamed read (cast to float64,
+    # negated, nodata and land masked) gives exactly Bathymetry.open's depths
+    z = np.round(_relief((90, 80), seed=5)).clip(-32767, 5)
+    z[10:14, 20:30] = -32768
+    z[:3, :3] = 2  # land
+    path = tmp_path / "z16.tif"
+    with rasterio.open(path, "w", driver="GTiff", width=80, height=90, count=1, dtype="int16",
+                       crs="EPSG:32619", transform=T, nodata=-32768) as dst:
+        dst.write(z.astype(np.int16), 1)
+    out = tmp_path / "f.tif"
+    write_geometric_tiled(path, out, tile=32, progress=False)
+    ref = geometric_features(Bathymetry.open(path))
+    assert np.array_equal(_bits(FeatureRaster.load(out).data), _bits(ref.data))
+    assert not ref.valid[11, 25]
+
+
+@pytest.mark.parametrize("compress", ["zstd", "lzw", "none", None])
+def test_other_compressions_are_lossless(tmp_path, compress):
+    out = tmp_path / "f.tif"
+    write_geometric_tiled(CROP, out, tile=64, progress=False, compress=compress)
+    with rasterio.open(out) as src:
+        want = None if compress in (None, "none") else compress
+        got = src.compression.name.lower() if src.compression else None
+        assert got == want
+    ref = geometric_features(Bathymetry.open(CROP))
+    assert np.array_equal(_bits(FeatureRaster.load(out).data), _bits(ref.data))
+
+
+def test_unknown_compression_is_refused_before_writing(tmp_path):
+    from auvmission.errors import FeatureError
+
+    with pytest.raises(FeatureError, match="compression"):
+        write_geometric_tiled(CROP, tmp_path / "f.tif", progress=False, compress="jpeg")
+    assert not (tmp_path / "f.tif").exists()
+
+
+def test_save_writes_the_same_layout_and_values(tmp_path, crop_features):
+    a, b = tmp_path / "a.tif", tmp_path / "b.tif"
+    crop_features.save(a)
+    crop_features.save(b, compress=None)
+    with rasterio.open(a) as fa, rasterio.open(b) as fb:
+        assert fa.compression.name.lower() == "deflate" and fb.compression is None
+        assert fa.interleaving.name.lower() == "band" and fa.profile["tiled"]
+        assert fa.descriptions == tuple(NAMES) and fa.tags() == fb.tags()
+    assert np.array_equal(_bits(FeatureRaster.load(a).data), _bits(crop_features.data))
+    assert np.array_equal(_bits(FeatureRaster.load(b).data), _bits(crop_features.data))
