@@ -325,6 +325,26 @@ class Bathymetry:
         out[invalid] = np.nan
         return out, cell[0], cell[1]
 
+    def depth_within(self, ry, rx):
+        """:meth:`lookup`'s bilinear depth, the same numbers, at fractional (row, col)
+        coordinates (cell centres at whole numbers, as :meth:`lookup` computes them) of points
+        known to lie inside the raster with valid cells around them (e.g. where
+        :class:`auvmission.prefilter.CellMasks` vouches for the states): no validity checks."""
+        nr, nc = self.rows, self.cols
+        ry = np.fmin(np.fmax(ry, 0.0), nr - 1.0)
+        rx = np.fmin(np.fmax(rx, 0.0), nc - 1.0)
+        r0 = np.minimum(np.floor(ry), nr - 2.0)
+        c0 = np.minimum(np.floor(rx), nc - 2.0)
+        fr, fc = ry - r0, rx - c0
+        gr, gc = 1 - fr, 1 - fc
+        i00 = (r0 * nc + c0).astype(np.int64)
+        filled, _ = self._filled()
+        out = np.zeros(ry.shape)
+        for w, k in ((gr * gc, 0), (gr * fc, 1), (fr * gc, nc), (fr * fc, nc + 1)):
+            # a weight of exactly zero leaves its neighbour out, as lookup does
+            out += np.where(w > 1e-12, w, 0.0) * filled[i00 + k]
+        return out
+
     def depth_at(self, x, y):
         """Bilinear depth between cell centres; NaN outside or next to an invalid cell."""
         scalar = np.ndim(x) == 0 and np.ndim(y) == 0

@@ -24,7 +24,7 @@ drift radius of a leg is the one at its end); a check that does not give it uses
 Recovery (:meth:`Constraints.set_recovery`): a search check that gives ``along_m`` also refuses a
 leg after which the rest of the budget would not cover the way back to the recovery point
 (``"no_way_back"``; the estimate of the way back comes from checked legs,
-:class:`auvmission.planners.routing.Router`). Probes (``leg_codes``) and reports (``path_valid``)
+:class:`auvmission.routing.Router`). Probes (``leg_codes``) and reports (``path_valid``)
 do not apply it: a complete path ending at recovery needs no reserve.
 
 Motion validity of a leg p0 -> p1 flown after arriving at p0 with heading ``heading_in``, checked
@@ -76,6 +76,7 @@ from .corridor import Corridor
 from .errors import InputError
 from .field import Drift
 from .legs import angle_diff, heading_of, incoming_headings, n_steps
+from .prefilter import CellMasks
 from .vehicle import VehicleProfile, load_vehicle
 
 __all__ = ["Constraints", "INCLINE_MARGIN", "REASONS", "angle_diff", "heading_of"]
@@ -184,6 +185,8 @@ class Constraints:
                                    else zone_margin_m)
         self.along_default_m = float(along_default_m or 0.0)
         self._zone_raster = None
+        #: per-cell masks that accept most legs before the full check (:mod:`.prefilter`)
+        self.masks = CellMasks(self)
         #: (to_go(xy) -> metres, budget_m) of the recovery reserve, or None
         self.recovery = None
 
@@ -247,14 +250,22 @@ class Constraints:
         margin = min(float(margin), self.incline_margin)
         if margin == self.incline_margin:
             return self
+        derived = self.__dict__.setdefault("_derived", {})
+        other = derived.get(margin)
+        if other is not None:  # one per margin: its masks are built once
+            other.recovery = self.recovery
+            return other
         other = Constraints(self.bathymetry, self.vehicle, area_mask=self.area_mask,
                             sample_spacing_m=self.sample_spacing_m, incline_margin=margin,
                             field=self.field, drift=self.drift, zone_margin_m=self.zone_margin_m,
                             along_default_m=self.along_default_m)
         other.corridor = self.corridor  # share the band filters
+        other.masks.share_from(self.masks)
+        other._zone_raster = self._zone_raster
         other.recovery = self.recovery
         other.rejections = self.rejections
         other._parent = self
+        derived[margin] = other
         return other
 
     def _record(self, p0s, p1s, h_in, ok):
@@ -302,11 +313,14 @@ class Constraints:
                 if np.ndim(radius) else np.full(depth.shape, float(radius))
             flat = r * self.bathymetry.cols + c
             if self.corridor is not None and ok.any():
+                # the corridor test (known, shallowest and deepest within the drift radius
+                # against the limits) is an erosion of the clear cells, one per radius band
                 i = np.flatnonzero(ok)
-                sh, dp, kn = self.corridor.extremes_at(flat[i], rad[i])
-                with np.errstate(invalid="ignore"):
-                    bad = ~kn | (sh < self.min_seafloor_depth_m - _EPS) | \
-                        (dp > self.max_seafloor_depth_m + _EPS)
+                bands = self.masks.band(rad[i])
+                bad = np.empty(len(i), dtype=bool)
+                for b in np.unique(bands):
+                    sel = bands == b
+                    bad[sel] = ~self.masks.drift_ok(int(b), exact=True)[flat[i[sel]]]
                 codes[i[bad]] = _DRIFT
             if zones and self.field is not None and ok.any():
                 codes[self._zone_bad(x.ravel(), np.ravel(y), flat, rad, ok)] = _ZONE
@@ -410,17 +424,25 @@ class Constraints:
         x = p0[0] + t * dx
         y = p0[1] + t * dy
         x[-1], y[-1] = p1[0], p1[1]  # exactly the end
-        codes, depth, flat = self._state_codes(x, y, rad, zones=False, cells=True)
-        if codes[-1] != _OK:
-            return int(codes[-1])
-        bad = np.flatnonzero(codes != _OK)
-        if bad.size:
-            return int(codes[bad[0]])
-        if self.field is not None and self._legs_in_zones(p0[None, :], p1[None, :], flat[None, :],
-                                                          np.array([rad]))[0]:
-            return _ZONE
-        if length <= 0:
-            return _OK
+        masks = self.masks
+        ry, rx = masks.frac(x, y)
+        states_sure, slopes_sure = masks.legs_sure(ry, rx, masks.band(rad))
+        if states_sure:
+            if slopes_sure or length <= 0:
+                return _OK
+            depth = self.bathymetry.depth_within(ry, rx)
+        else:
+            codes, depth, flat = self._state_codes(x, y, rad, zones=False, cells=True)
+            if codes[-1] != _OK:
+                return int(codes[-1])
+            bad = np.flatnonzero(codes != _OK)
+            if bad.size:
+                return int(codes[bad[0]])
+            if self.field is not None and self._legs_in_zones(
+                    p0[None, :], p1[None, :], flat[None, :], np.array([rad]))[0]:
+                return _ZONE
+            if length <= 0:
+                return _OK
         s = t * length
         step = length / (n - 1)
         k = min(max(round(self.slope_window_m / step), 1) if step > 0 else 1, n - 1)
@@ -533,14 +555,21 @@ class Constraints:
         with np.errstate(invalid="ignore"):
             turn = angle_diff(np.arctan2(d[:, 0], d[:, 1]), h_in)
             too_sharp = np.isfinite(h_in) & (lengths > 0) & (turn > self.max_turn_rad(lengths) + _EPS)
-        early = np.flatnonzero(too_long | too_sharp)
+        stopped = too_long | too_sharp
+        n_all = n_steps(lengths, self.sample_spacing_m) + 1
+        if not stopped.any():
+            m = int(n_all.max())
+            if m * len(p1s) <= _MAX_CHUNK_SAMPLES and (n_all == m).all():
+                # the usual call: every leg goes on to its samples, one block, no sorting
+                return self._along(p0s, p1s, lengths, n_all, rad)
+        early = np.flatnonzero(stopped)
         if early.size:
             ends, _ = self._state_codes(p1s[early, 0], p1s[early, 1], rad[early])
             codes[early] = np.where(ends != _OK, ends, np.where(too_long[early], _LONG, _TURN))
-        todo = np.flatnonzero(~(too_long | too_sharp))
+        todo = np.flatnonzero(~stopped)
         if todo.size == 0:
             return codes
-        n_samp = n_steps(lengths[todo], self.sample_spacing_m) + 1
+        n_samp = n_all[todo]
         order = todo[np.argsort(n_samp, kind="stable")]  # similar lengths share a padded block
         n_sorted = np.sort(n_samp, kind="stable")
         start = 0
@@ -562,11 +591,40 @@ class Constraints:
         m = int(n_samp.max())
         last = (n_samp - 1)[:, None]
         i = np.arange(m)[None, :]
-        t = np.minimum(i, last) / last
-        at_end = i >= last
         d = p1s - p0s
-        x = np.where(at_end, p1s[:, :1], p0s[:, :1] + t * d[:, :1])
-        y = np.where(at_end, p1s[:, 1:], p0s[:, 1:] + t * d[:, 1:])
+        if (n_samp == m).all():  # legs of one sample count (the usual block): no padding
+            t1 = _fractions(m)
+            x = p0s[:, :1] + t1 * d[:, :1]
+            y = p0s[:, 1:] + t1 * d[:, 1:]
+            x[:, -1] = p1s[:, 0]
+            y[:, -1] = p1s[:, 1]
+            t = t1  # one row of fractions for every leg
+        else:
+            t = np.minimum(i, last) / last
+            at_end = i >= last
+            x = np.where(at_end, p1s[:, :1], p0s[:, :1] + t * d[:, :1])
+            y = np.where(at_end, p1s[:, 1:], p0s[:, 1:] + t * d[:, 1:])
+        # most legs lie where no check can fail: only the others are looked up, and legs whose
+        # states are sure only for their slopes
+        masks = self.masks
+        ry, rx = masks.frac(x, y)
+        states_sure, slopes_sure = masks.legs_sure(ry, rx, masks.band(rad))
+        out = np.zeros(len(p0s), dtype=np.int8)
+        slopes = np.flatnonzero(states_sure & ~slopes_sure)
+        if slopes.size:
+            depth = self.bathymetry.depth_within(ry[slopes], rx[slopes])
+            out[slopes] = self._slope_codes(depth, t if t.ndim == 1 else t[slopes],
+                                            lengths[slopes], n_samp[slopes], i, last[slopes], m)
+        rest = np.flatnonzero(~states_sure)
+        if rest.size:
+            out[rest] = self._along_full(p0s[rest], p1s[rest], lengths[rest], n_samp[rest],
+                                         rad[rest], x[rest], y[rest],
+                                         t if t.ndim == 1 else t[rest], i, last[rest], m)
+        return out
+
+    def _along_full(self, p0s, p1s, lengths, n_samp, rad, x, y, t, i, last, m):
+        """:meth:`_along` for legs whose states the masks could not accept, from their
+        samples."""
         scodes, depth, flat = self._state_codes(x, y, np.repeat(rad[:, None], m, axis=1),
                                                 zones=False, cells=True)
         rows = np.arange(len(p0s))
@@ -581,6 +639,12 @@ class Constraints:
             zone = self._legs_in_zones(p0s[live], p1s[live], flat[live], rad[live])
             out[live[zone]] = _ZONE
             has_bad[live[zone]] = True
+        vcode = self._slope_codes(depth, t, lengths, n_samp, i, last, m)
+        return np.where(has_bad | (end != _OK), out, vcode).astype(np.int8)
+
+    def _slope_codes(self, depth, t, lengths, n_samp, i, last, m):
+        """Rise/descent code per leg (rows of ``depth`` at the fractions ``t``) for legs whose
+        samples are all valid states (others: the caller's codes win)."""
         # slopes over a baseline of about one cell
         s = t * lengths[:, None]
         k = np.minimum(self._k_samples(lengths / (n_samp - 1)), n_samp - 1)
@@ -591,8 +655,6 @@ class Constraints:
             ds = s[:, kk:] - s[:, :-kk]
             with np.errstate(divide="ignore", invalid="ignore"):
                 slope = dz / ds
-            viol = np.where(-slope > self.max_rise + _EPS, _RISE,
-                            np.where(slope > self.max_descent + _EPS, _DESC, _OK))
         else:
             j = i + k[:, None]
             pair = (j <= last) & (lengths[:, None] > 0)
@@ -601,10 +663,14 @@ class Constraints:
             ds = np.take_along_axis(s, jc, axis=1) - s
             with np.errstate(divide="ignore", invalid="ignore"):
                 slope = np.where(pair, dz / np.where(pair, ds, 1.0), 0.0)
-            viol = np.where(-slope > self.max_rise + _EPS, _RISE,
-                            np.where(slope > self.max_descent + _EPS, _DESC, _OK))
-            viol = np.where(pair, viol, _OK)
-        vbad = viol != _OK
-        vfirst = np.argmax(vbad, axis=1)
-        vcode = np.where(vbad.any(axis=1), viol[rows, vfirst], _OK)
-        return np.where(has_bad | (end != _OK), out, vcode).astype(np.int8)
+        # the first violation along each leg decides its code (pairs beyond a leg's end have
+        # a slope of 0 and never violate)
+        with np.errstate(invalid="ignore"):
+            rise = -slope > self.max_rise + _EPS
+            bad = rise | (slope > self.max_descent + _EPS)
+        out = np.zeros(len(depth), dtype=np.int8)
+        hit = np.flatnonzero(bad.any(axis=1))
+        if hit.size:
+            first = np.argmax(bad[hit], axis=1)
+            out[hit] = np.where(rise[hit, first], _RISE, _DESC)
+        return out

@@ -87,6 +87,10 @@ def budgets_served(cell_size_m: float) -> str:
             f"legs (--expansion) of at least {_metres(MIN_EXPANSION_CELLS * c)} m")
 
 
+#: Largest whitened-feature table kept per problem (values; 8 bytes each): 64 MB.
+WHITENED_TABLE_MAX = 8_000_000
+
+
 @dataclass
 class SurveyProblem:
     bathymetry: object  # Bathymetry
@@ -105,7 +109,7 @@ class SurveyProblem:
     recover: np.ndarray | None = None
     recover_radius_m: float | None = None  # default: the vehicle's waypoint tolerance
     constraints: object = field(default=None, repr=False)
-    #: the transit router (:class:`auvmission.planners.routing.Router`) when there is a recovery
+    #: the transit router (:class:`auvmission.routing.Router`) when there is a recovery
     router: object = field(default=None, repr=False, compare=False)
     #: sentences saying why the bathymetry may not resolve this survey (:func:`check_resolution`)
     warnings: list = field(default_factory=list, repr=False, compare=False)
@@ -225,12 +229,42 @@ class SurveyProblem:
     def features_w(self, xy) -> np.ndarray:
         """Whitened features at points (n, d); NaN rows where there are none."""
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        table = self._whitened_cells()
+        if table is not None:
+            r, c = self.features.cell_index(xy[:, 0], xy[:, 1])
+            return table[np.where(r >= 0, r * self.features.shape[1] + c, len(table) - 1)]
         z = self.features.sample(xy[:, 0], xy[:, 1])
         out = np.full(z.shape, np.nan)
         ok = np.isfinite(z).all(axis=1)
         if ok.any():
             out[ok] = self.space.transform(z[ok])
         return out
+
+    def _whitened_cells(self):
+        """Every cell's whitened features, (cells + 1, d) with NaN rows for invalid cells and a
+        last NaN row for "off the raster", computed once (as :meth:`FeatureSpace.transform`
+        computes them, so the same up to rounding); None where the table would exceed
+        :data:`WHITENED_TABLE_MAX` values (the features are then whitened per call)."""
+        table = self.__dict__.get("_whitened")
+        if table is None:
+            f = self.features
+            n_cells = int(np.prod(f.shape))
+            if (n_cells + 1) * f.n_features > WHITENED_TABLE_MAX:
+                return None
+            table = np.empty((n_cells + 1, f.n_features))
+            # (z - mean) @ whitener, as FeatureSpace.transform; a NaN feature makes its whole
+            # row NaN (an invalid cell), and the last row is "off the raster"
+            centred = f.data.reshape(f.n_features, -1).T - self.space.mean_
+            np.matmul(centred, self.space.whitener_, out=table[:-1])
+            table[~np.isfinite(table).all(axis=1)] = np.nan
+            table[-1] = np.nan
+            self.__dict__["_whitened"] = table
+        return table
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state.pop("_whitened", None)  # rebuilt on demand
+        return state
 
     def leg_points(self, p0, p1, include_start: bool = False) -> np.ndarray:
         """Points along a leg every ``sample_spacing_m`` (the end included)."""

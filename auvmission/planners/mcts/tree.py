@@ -108,13 +108,21 @@ class SearchTree:
         return min(max(self.Q[c] / m, 0.0), 1.0)
 
     def uct_child(self, u, c_uct):
-        """The live child of ``u`` maximising UCT, or -1 when none is live."""
+        """The live child of ``u`` maximising UCT, or -1 when none is live (the value is
+        :meth:`normalised`, written out: this runs for every level of every selection)."""
         best, best_v = -1, -math.inf
         log_n = math.log(max(self.N[u], 1))
+        dead, N, Q = self.dead, self.N, self.Q
+        if self.normalise == "root":
+            m = self.max_return
+        else:  # siblings share a depth
+            kids = self.children[u]
+            m = self.max_q_depth[self.depth[kids[0]]] if kids else 0.0
         for c in self.children[u]:
-            if self.dead[c]:
+            if dead[c]:
                 continue
-            v = self.normalised(c) + c_uct * math.sqrt(log_n / self.N[c])
+            q = 0.0 if m <= 0.0 else min(max(Q[c] / m, 0.0), 1.0)
+            v = q + c_uct * math.sqrt(log_n / N[c])
             if v > best_v:
                 best, best_v = c, v
         return best
