@@ -72,6 +72,7 @@ from collections import Counter
 
 import numpy as np
 
+from . import kernels
 from .corridor import Corridor
 from .errors import InputError
 from .field import Drift
@@ -406,6 +407,13 @@ class Constraints:
         return REASONS[reason - 1]
 
     def _leg_code(self, p0, p1, heading_in, along_m=None):
+        if kernels.AVAILABLE:
+            h = np.nan if heading_in is None else float(heading_in)
+            a = self.along_default_m if along_m is None else float(along_m)
+            code = int(kernels.usual_leg_codes(p0[None, :], p1[None, :], np.array([h]),
+                                               np.array([a]), *self._kernel_args())[0])
+            if code != kernels.UNDECIDED:
+                return code
         dx, dy = p1[0] - p0[0], p1[1] - p0[1]
         length = float(np.hypot(dx, dy))
         rad = float(self.radius((self.along_default_m if along_m is None else along_m) + length))
@@ -541,7 +549,39 @@ class Constraints:
         failures = [(int(i), REASONS[int(codes[i]) - 1]) for i in np.flatnonzero(codes != _OK)]
         return (not failures), failures
 
+    def _kernel_args(self):
+        """What :func:`auvmission.kernels.usual_leg_codes` needs of these constraints."""
+        b, m = self.bathymetry, self.masks
+        c0, a, f0, e = m._tf
+        geo = (c0, a, f0, e, float(b.rows), float(b.cols), float(self.sample_spacing_m),
+               float(self.slope_window_m), float(b.cell_size))
+        lim = (float(self.max_leg_length_m), float(self.min_turn_radius_m),
+               float(self.max_turn_tolerance_rad), float(self.max_rise), float(self.max_descent),
+               float(self.min_seafloor_depth_m), float(self.max_seafloor_depth_m),
+               1.0 if self.field is not None else 0.0)
+        drift = (float(self.drift.initial_m), float(self.drift.rate),
+                 1.0 if self.corridor is not None else 0.0)
+        if not len(m._slot):  # the bands from launch to the budget's end, built once
+            lo = int(m.band(self.radius(0.0)))
+            hi = int(m.band(self.radius(self.along_default_m + self.max_leg_length_m)))
+            m._slots(np.arange(lo, hi + 1))
+        filled, bad = b._filled()
+        return geo, lim, drift, filled, bad, m._stack, m._slot
+
     def _check_legs(self, p0s, p1s, h_in, along):
+        """Reason code (0 = valid) per leg p0s[i] -> p1s[i] entered on heading h_in[i] (NaN: no
+        turn check) after ``along[i]`` metres flown: the compiled kernel for the legs it can
+        decide (:mod:`auvmission.kernels`, the same answers), :meth:`_check_legs_numpy` for the
+        rest."""
+        if not kernels.AVAILABLE:
+            return self._check_legs_numpy(p0s, p1s, h_in, along)
+        codes = kernels.usual_leg_codes(p0s, p1s, h_in, along, *self._kernel_args())
+        rest = np.flatnonzero(codes == kernels.UNDECIDED)
+        if rest.size:
+            codes[rest] = self._check_legs_numpy(p0s[rest], p1s[rest], h_in[rest], along[rest])
+        return codes
+
+    def _check_legs_numpy(self, p0s, p1s, h_in, along):
         """Reason code (0 = valid) per leg p0s[i] -> p1s[i] entered on heading h_in[i] (NaN: no
         turn check) after ``along[i]`` metres flown; all numpy, chunked over legs. The reasons
         are those of the order in the module notes (the end first); the end is looked up with

@@ -172,11 +172,22 @@ class CellMasks:
         return band_of(rad, self.cons.bathymetry.cell_size)
 
     def flags(self, band: int) -> np.ndarray:
-        """Flat uint8 per cell: bit 0 the :meth:`state_ok` of ``band``, bit 1
-        :meth:`slope_ok`. Cells on the raster's edge are never marked (the erosion)."""
+        """Flat uint8 per cell: bit 0 the :meth:`state_ok` of ``band``, bit 1 :meth:`slope_ok`,
+        bit 2 the exact corridor test of ``band`` (:meth:`drift_ok` with ``exact``; set
+        everywhere without drift), bit 3 the area mask (set everywhere without one). Cells on
+        the raster's edge are never marked in bit 0 (the erosion)."""
         f = self._flags.get(band)
         if f is None:
+            c = self.cons
             f = self.state_ok(band).view(np.uint8) | (self.slope_ok().ravel().view(np.uint8) << 1)
+            if c.corridor is not None:
+                f |= self.drift_ok(band, exact=True).view(np.uint8) << 2
+            else:
+                f |= 4
+            if c.area_mask is not None:
+                f |= c.area_mask.ravel().view(np.uint8) << 3
+            else:
+                f |= 8
             self._flags[band] = f
         return f
 
@@ -220,3 +231,4 @@ class CellMasks:
         flat += off[:, None] if flat.ndim == 2 else off[0]
         both = np.bitwise_and.reduce(self._stack[flat], axis=-1)
         return (both & 1).astype(bool), (both & 2).astype(bool)
+

@@ -1,7 +1,7 @@
-"""The per-cell masks that accept legs before the full check never change an answer: over many
-random legs on rough real and synthetic seafloor, with drift, zones and an area mask, the codes
-with the masks equal the codes of the full check alone; and the masks do vouch for most legs
-over easy seafloor (so they are not a check that never fires)."""
+"""The per-cell masks that accept legs before the full check, and the compiled kernel that
+decides the usual legs, never change an answer: over many random legs on rough real and
+synthetic seafloor, with drift, zones and an area mask, the codes equal those of the full check
+alone; and both do decide most legs (they are not checks that never fire)."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import pytest
 from affine import Affine
 from shapely.geometry import Polygon
 
+from auvmission import kernels
 from auvmission.bathymetry import Bathymetry
 from auvmission.constraints import Constraints
 from auvmission.field import FieldGeometry, Zone
@@ -76,22 +77,39 @@ def _cases(crop_path):
     ]
 
 
+def _codes(cons, legs):
+    p0, p1, h, along = legs
+    batch = cons.leg_codes(p0, p1, h, along_m=along)
+    single = [cons._leg_code(p0[i], p1[i], h[i], along[i]) for i in range(0, len(p0), 7)]
+    return batch, single
+
+
 @pytest.mark.parametrize("seed", range(3))
-def test_masks_never_change_a_leg_code(crop_path, monkeypatch, seed):
+def test_masks_and_kernel_never_change_a_leg_code(crop_path, monkeypatch, seed):
     rng = np.random.default_rng(seed)
     for name, cons in _cases(crop_path):
-        p0, p1, h, along = _random_legs(cons.bathymetry, 1500, rng)
-        fast = cons.leg_codes(p0, p1, h, along_m=along)
-        single = [cons._leg_code(p0[i], p1[i], h[i], along[i]) for i in range(0, 1500, 7)]
+        legs = _random_legs(cons.bathymetry, 1500, rng)
+        fast, fast_single = _codes(cons, legs)  # the compiled kernel where numba is installed
         with monkeypatch.context() as m:
+            m.setattr(kernels, "AVAILABLE", False)
+            masked, masked_single = _codes(cons, legs)  # numpy with the masks
             _without_masks(m)
-            full = cons.leg_codes(p0, p1, h, along_m=along)
-            full_single = [cons._leg_code(p0[i], p1[i], h[i], along[i])
-                           for i in range(0, 1500, 7)]
-        assert np.array_equal(fast, full), name
-        assert single == full_single, name
-        # both valid and failing legs are in the sample
+            full, full_single = _codes(cons, legs)  # numpy, every leg the full check
+        assert np.array_equal(masked, full) and masked_single == full_single, name
+        assert np.array_equal(fast, full) and fast_single == full_single, name
+        # both valid and failing legs, of several reasons, are in the sample
         assert (full == 0).sum() > 100 and (full != 0).sum() > 20, name
+        assert len(set(full.tolist())) >= 3, name
+
+
+@pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
+def test_kernel_decides_most_legs(crop_path):
+    cons = Constraints(Bathymetry.open(crop_path), load_vehicle("sparus2"),
+                       along_default_m=2500.0)
+    p0, p1, h, along = _random_legs(cons.bathymetry, 2000, np.random.default_rng(5))
+    codes = kernels.usual_leg_codes(p0, p1, h, along, *cons._kernel_args())
+    assert (codes == kernels.UNDECIDED).mean() < 0.5
+    assert (codes == kernels.OK).sum() > 500 and (codes == kernels.RISE).sum() > 0
 
 
 def test_masks_vouch_for_most_legs_over_gentle_seafloor():

@@ -25,6 +25,7 @@ import math
 
 import numpy as np
 
+from ...kernels import farthest_first
 from ...legs import TWO_PI, sample_legs
 from ..toolkit import angle_diff, planned_max_turn, wrap
 
@@ -35,37 +36,14 @@ CHAIN_HORIZON = 8
 
 
 # ---------------------------------------------------------------------- reward arithmetic
-def sq_dists(a, b):
-    """Squared Euclidean distances (len(a), len(b)), clipped at 0."""
-    a2 = np.einsum("ij,ij->i", a, a)
-    b2 = np.einsum("ij,ij->i", b, b)
-    d2 = a2[:, None] + b2[None, :] - 2.0 * (a @ b.T)
-    np.maximum(d2, 0.0, out=d2)
-    return d2
-
-
-_UPPER = np.zeros((0, 0))
-
-
-def _upper_inf(m):
-    """(m, m) matrix: inf on and above the diagonal, 0 below (cached)."""
-    global _UPPER
-    if _UPPER.shape[0] < m:
-        n = max(m, 2 * _UPPER.shape[0], 256)
-        _UPPER = np.where(np.tri(n, n, -1, dtype=bool), 0.0, np.inf)
-    return _UPPER[:m, :m]
-
-
 def sequential_rewards(new_w, prefix_w):
     """Farthest-first reward of each new feature, in order: the min distance to the prefix and to
     the new features before it (inf when both are empty)."""
+    new_w = np.asarray(new_w, dtype=float)
     m = len(new_w)
     if m == 0:
         return np.zeros(0)
-    best = sq_dists(new_w, prefix_w).min(axis=1) if len(prefix_w) else np.full(m, np.inf)
-    if m > 1:
-        best = np.minimum(best, (sq_dists(new_w, new_w) + _upper_inf(m)).min(axis=1))
-    return np.sqrt(best)
+    return farthest_first(new_w, np.ones(m, dtype=bool), prefix_w, np.array([0, m]))
 
 
 # ---------------------------------------------------------------------- the policy
@@ -307,20 +285,9 @@ class RolloutEngine:
         owner = np.asarray(owner)
         kidx = np.asarray(kidx)
         zs = np.where(good[:, None], z, 0.0)
-        minp = sq_dists(zs, prefix).min(axis=1) if len(prefix) else np.full(len(zs), np.inf)
-        # the earlier samples of the same rollout (each rollout's samples are contiguous)
+        # each rollout's samples are contiguous: one group each
         bounds = np.searchsorted(owner[leg_of], np.arange(n_roll + 1))
-        per_sample = np.zeros(len(zs))
-        for i in range(n_roll):
-            sel = bounds[i] + np.flatnonzero(good[bounds[i]:bounds[i + 1]])
-            m = sel.size
-            if m == 0:
-                continue
-            best = minp[sel]
-            if m > 1:
-                a = zs[sel]
-                best = np.minimum(best, (sq_dists(a, a) + _upper_inf(m)).min(axis=1))
-            per_sample[sel] = np.sqrt(best)
+        per_sample = farthest_first(zs, good, prefix, bounds)
         per_sample[~np.isfinite(per_sample)] = 0.0
         leg_reward = np.bincount(leg_of, weights=per_sample, minlength=len(counts))
         w = self.eta ** (tau + 1 + kidx)
