@@ -345,10 +345,21 @@ if AVAILABLE:
     _sample_xy = numba.njit(cache=True, nogil=True, inline="always")(_sample_xy)
     _corners = numba.njit(cache=True, nogil=True, inline="always")(_corners)
     _sq_dist = numba.njit(cache=True, nogil=True, inline="always")(_sq_dist)
-    _farthest_compiled = numba.njit(cache=True, nogil=True)(_farthest_first)
+    # One explicit signature each: compiled (or loaded from the cache) at import, never again
+    # for other argument types.
+    _f8_2d, _f8_1d = numba.float64[:, ::1], numba.float64[::1]
+    _farthest_compiled = numba.njit(
+        _f8_1d(_f8_2d, numba.boolean[::1], _f8_2d, numba.int64[::1], _f8_1d),
+        cache=True, nogil=True)(_farthest_first)
     _sample_state = numba.njit(cache=True, nogil=True)(_sample_state)
     _slopes = numba.njit(cache=True, nogil=True)(_slopes)
-    _compiled = numba.njit(cache=True, nogil=True)(_usual_leg_codes)
+    _compiled = numba.njit(
+        numba.int8[::1](_f8_2d, _f8_2d, _f8_1d, _f8_1d, numba.int8[::1],
+                        numba.types.UniTuple(numba.float64, 9),
+                        numba.types.UniTuple(numba.float64, 8),
+                        numba.types.UniTuple(numba.float64, 3),
+                        _f8_1d, numba.boolean[::1], numba.uint8[::1], numba.int64[::1]),
+        cache=True, nogil=True)(_usual_leg_codes)
 else:  # pragma: no cover
     _compiled = None
 

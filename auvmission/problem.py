@@ -252,11 +252,14 @@ class SurveyProblem:
             if (n_cells + 1) * f.n_features > WHITENED_TABLE_MAX:
                 return None
             table = np.empty((n_cells + 1, f.n_features))
-            # (z - mean) @ whitener, as FeatureSpace.transform; a NaN feature makes its whole
-            # row NaN (an invalid cell), and the last row is "off the raster"
-            centred = f.data.reshape(f.n_features, -1).T - self.space.mean_
+            # (z - mean) @ whitener, as FeatureSpace.transform; rows of invalid cells NaN, and
+            # the last row is "off the raster"
+            centred = np.empty((n_cells, f.n_features))
+            for k in range(f.n_features):
+                centred[:, k] = f.data[k].ravel()
+                centred[:, k] -= self.space.mean_[k]
             np.matmul(centred, self.space.whitener_, out=table[:-1])
-            table[~np.isfinite(table).all(axis=1)] = np.nan
+            table[:-1][~f.valid.ravel()] = np.nan
             table[-1] = np.nan
             self.__dict__["_whitened"] = table
         return table

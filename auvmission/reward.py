@@ -123,10 +123,10 @@ class NearestTracker:
     centres.
 
     ``exact=True`` (the default) gives the distances of :func:`farthest_first`. ``exact=False``
-    is the planners' fast mode: squared distances from one matrix product per update,
-    ``|c|^2 + min_z (|z|^2 - 2 z.c)``, laid out so the minimum runs over the leading axis
-    (numpy's fast reduction); it loses precision only for near-identical points, which cannot
-    change which location is the most novel. :attr:`sq` holds the squared distances,
+    is the planners' fast mode: squared distances from one single-precision matrix product per
+    update, ``|c|^2 + min_z (|z|^2 - 2 z.c)``, laid out so the minimum runs over the leading
+    axis (numpy's fast reduction); its error (about 1e-7 of ``|z|^2``) matters only for
+    near-identical points, which cannot change which location is the most novel. :attr:`sq` holds the squared distances,
     :attr:`distances` their square roots.
     """
 
@@ -139,7 +139,8 @@ class NearestTracker:
         if not self.exact:
             c = self.candidates_w
             self.candidates_sq = np.einsum("ij,ij->i", c, c)
-            self._c_aug_t = np.ascontiguousarray(np.column_stack([c, np.ones(n)]).T)
+            self._c_aug_t = np.ascontiguousarray(np.column_stack([c, np.ones(n)]).T,
+                                                 dtype=np.float32)
 
     def __len__(self):
         return self.candidates_w.shape[0]
@@ -151,8 +152,8 @@ class NearestTracker:
     def _new_sq(self, new) -> np.ndarray:
         if self.exact:
             return farthest_first(self.candidates_w, new) ** 2
-        z_aug = np.column_stack([-2.0 * new, np.einsum("ij,ij->i", new, new)])
-        d2 = (z_aug @ self._c_aug_t).min(axis=0)
+        z_aug = np.column_stack([-2.0 * new, np.einsum("ij,ij->i", new, new)]).astype(np.float32)
+        d2 = (z_aug @ self._c_aug_t).min(axis=0).astype(np.float64)
         d2 += self.candidates_sq
         return d2
 
