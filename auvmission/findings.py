@@ -30,6 +30,7 @@ RULES = {
     "leg_too_long": (ERROR, "leg longer than the vehicle's software accepts"),
     "endurance": (ERROR, "mission beyond the vehicle's endurance less its reserve"),
     "format": (ERROR, "file breaks a rule the vehicle's software enforces"),
+    "ignored_item": (WARNING, "item the vehicle's software accepts but silently ignores"),
     "zero_length_leg": (WARNING, "zero-length leg"),
     "duplicate_waypoint": (WARNING, "duplicate waypoint"),
     "outside_operating_area": (ERROR, "the track leaves the operating area"),

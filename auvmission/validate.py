@@ -127,7 +127,13 @@ def validate(mission, bathymetry, vehicle, format_findings=None, source=None,
 
     # --- the horizontal track with turn arcs
     r_min = vehicle.min_turn_radius_m
-    tolerances = [w.tolerance_m if _pos(w.tolerance_m) else vehicle.waypoint_tolerance_m for w in wps]
+    if getattr(mission, "source_format", None) in formats.MAVLINK_FORMATS:
+        # ArduSub does not store param2 (the acceptance radius): it turns at its own waypoint
+        # radius, which the profile gives
+        tolerances = [vehicle.waypoint_tolerance_m] * len(wps)
+    else:
+        tolerances = [w.tolerance_m if _pos(w.tolerance_m) else vehicle.waypoint_tolerance_m
+                      for w in wps]
     track, leg_of, turn_findings = _track(xy, r_min, tolerances, kinds, place, cum)
     findings += turn_findings
     spacing = min(1.0, bathymetry.cell_size / 2.0)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
-from ..findings import ERROR, Finding
+from ..findings import ERROR, WARNING, Finding
 
 M = mavutil.mavlink
 
@@ -48,6 +48,21 @@ COLA2_PARK_TAGS = tuple(t for t in COLA2_GOTO_TAGS if t != "tolerance_xy") + (
 
 def _finding(message, waypoint=None):
     return Finding("format", ERROR, message, waypoint=waypoint)
+
+
+def _speed_before_first_waypoint(items) -> list:
+    """``items``: (seq, command, where) after the home. ArduSub 4.1.2 silently ignores a
+    DO_CHANGE_SPEED before the first NAV_WAYPOINT (the same item after it is applied)."""
+    out = []
+    for seq, command, where in items:
+        if command == M.MAV_CMD_NAV_WAYPOINT:
+            break
+        if command == M.MAV_CMD_DO_CHANGE_SPEED:
+            out.append(Finding("ignored_item", WARNING,
+                               f"{where}: DO_CHANGE_SPEED before the first NAV_WAYPOINT is ignored "
+                               "by ArduSub without a message (it flies its default speed); move it "
+                               "after the first waypoint", waypoint=seq))
+    return out
 
 
 def lint_file(path, fmt: str, vehicle=None) -> list:
@@ -99,6 +114,7 @@ def _mavlink_item_rules(seq, frame, command, params, z, vehicle, where):
 
 def lint_waypoints(text: str, vehicle=None, source="mission") -> list:
     out = []
+    flown = []
     lines = text.splitlines()
     if not lines or not lines[0].startswith("QGC WPL 110"):
         return [_finding(f"{source} line 1: first line must be 'QGC WPL 110'")]
@@ -131,7 +147,8 @@ def lint_waypoints(text: str, vehicle=None, source="mission") -> list:
         if autocontinue != 1:
             out.append(_finding(f"{where}: autocontinue must be 1", seq))
         out += _mavlink_item_rules(seq, frame, command, params, z, vehicle, where)
-    return out
+        flown.append((seq, command, where))
+    return out + _speed_before_first_waypoint(flown)
 
 
 PLAN_TOP = ("fileType", "version", "groundStation", "mission", "geoFence", "rallyPoints")
@@ -152,6 +169,7 @@ def lint_plan(text: str, vehicle=None, source="mission") -> list:
     if obj.get("fileType") != "Plan":
         out.append(_finding(f"{source}: fileType must be 'Plan'"))
     mission = obj.get("mission") or {}
+    flown = []
     for k in PLAN_MISSION:
         if k not in mission:
             out.append(_finding(f"{source}: mission.{k} missing; QGroundControl requires it"))
@@ -171,7 +189,8 @@ def lint_plan(text: str, vehicle=None, source="mission") -> list:
             out.append(_finding(f"{where}: params, frame and command must be numbers", i + 1))
             continue
         out += _mavlink_item_rules(i + 1, frame, command, vals[:4], vals[6], vehicle, where)
-    return out
+        flown.append((i + 1, command, where))
+    return out + _speed_before_first_waypoint(flown)
 
 
 def lint_cola2(raw: bytes, fmt: str, source="mission") -> list:

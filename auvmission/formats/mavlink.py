@@ -3,8 +3,8 @@
 Items (``../shared/FORMATS.md``), all built from pymavlink's enums:
 - home (line 0 of ``.waypoints``, ``plannedHomePosition`` of ``.plan``) = the mission's start, at
   the surface (frame ``MAV_FRAME_GLOBAL``, z 0); ``current`` is 1 there only.
-- ``MAV_CMD_DO_CHANGE_SPEED`` (param1 1, param2 speed, param3 -1) before the first waypoint and
-  wherever the speed changes.
+- ``MAV_CMD_DO_CHANGE_SPEED`` (param1 1, param2 speed, param3 -1) right after the first
+  ``NAV_WAYPOINT`` (ArduSub 4.1.2 ignores it before that one) and wherever the speed changes.
 - depth legs: ``MAV_CMD_NAV_WAYPOINT`` in ``MAV_FRAME_GLOBAL_RELATIVE_ALT`` with z = -depth;
   altitude legs: frame ``MAV_FRAME_GLOBAL_TERRAIN_ALT`` with z = +altitude, only for a vehicle
   whose profile has ``terrain_frame``; param2 is the acceptance radius (the waypoint tolerance).
@@ -15,7 +15,8 @@ Items (``../shared/FORMATS.md``), all built from pymavlink's enums:
 Readers accept QGroundControl, MAVProxy and pymavlink files (6 decimals, ``#`` comment lines
 that pymavlink writes; QGroundControl's frame 2 on DO_ commands). The home is the start; ``NAV_LOITER_*`` are read as waypoints (their hold
 is not part of a Mission), ``NAV_TAKEOFF``, ``NAV_DELAY`` and ``DO_SET_SERVO`` are skipped; a
-commanded speed applies from that item on (NaN before the first). Kinds are not stored: the first
+commanded speed applies from that item on (NaN before the first; one right after the first
+waypoint, where the writer puts it, applies to the leg to it, as ArduSub runs it). Kinds are not stored: the first
 waypoint is the transit (the descent), the rest survey legs, a final ``NAV_LAND`` the end. Errors
 name the line (``.waypoints``) or the item (``.plan``).
 """
@@ -73,12 +74,17 @@ def mission_items(mission: Mission, vehicle=None):
     home = (wps[0].lat, wps[0].lon, 0.0)
     items = []
     speed = None
+    pending = None  # the first speed change: ArduSub ignores it before the first NAV_WAYPOINT
     for i in range(first, len(wps)):
         w = wps[i]
         if w.speed_m_s is None or not math.isfinite(w.speed_m_s) or w.speed_m_s <= 0:
             raise MissionFormatError(f"waypoint {i} has no valid speed ({w.speed_m_s}); set it first")
         if speed is None or abs(w.speed_m_s - speed) > 1e-9:
-            items.append((FRAME_RELATIVE, CMD_SPEED, [1.0, float(w.speed_m_s), -1.0, 0.0, 0.0, 0.0, 0.0]))
+            change = (FRAME_RELATIVE, CMD_SPEED, [1.0, float(w.speed_m_s), -1.0, 0.0, 0.0, 0.0, 0.0])
+            if any(c == CMD_WAYPOINT for _, c, _ in items):
+                items.append(change)
+            else:
+                pending = change
             speed = w.speed_m_s
         if w.mode == "surface":
             items.append((FRAME_RELATIVE, CMD_LAND, [0.0, 0.0, 0.0, 0.0, w.lat, w.lon, 0.0]))
@@ -98,6 +104,11 @@ def mission_items(mission: Mission, vehicle=None):
                     f"waypoint {i}: depth {w.depth_m} m is not below the surface; ArduSub reads "
                     "z = 0 as 'keep depth' or 'surface': surface explicitly instead")
             items.append((FRAME_RELATIVE, CMD_WAYPOINT, [0.0, tol, 0.0, 0.0, w.lat, w.lon, -float(w.depth_m)]))
+        if pending is not None and items[-1][1] == CMD_WAYPOINT:
+            items.append(pending)
+            pending = None
+    if pending is not None:  # no NAV_WAYPOINT at all: nothing would apply it later either
+        items.insert(0, pending)
     return home, items
 
 
@@ -111,7 +122,13 @@ def _line(seq, current, frame, command, params):
 
 def write_waypoints(mission: Mission, vehicle=None) -> str:
     home, items = mission_items(mission, vehicle)
-    lines = [HEADER, _line(0, 1, FRAME_GLOBAL, CMD_WAYPOINT, [0, 0, 0, 0, home[0], home[1], home[2]])]
+    return waypoints_text(home, items)
+
+
+def waypoints_text(home, items, home_frame=FRAME_GLOBAL) -> str:
+    """QGC WPL 110 text of ``home`` (lat, lon, alt) and ``items`` [(frame, command, [7 params])]
+    (a mission's, or the items a vehicle holds)."""
+    lines = [HEADER, _line(0, 1, home_frame, CMD_WAYPOINT, [0, 0, 0, 0, home[0], home[1], home[2]])]
     for seq, (frame, cmd, params) in enumerate(items, start=1):
         lines.append(_line(seq, 0, frame, cmd, params))
     return "\n".join(lines) + "\n"
@@ -119,6 +136,11 @@ def write_waypoints(mission: Mission, vehicle=None) -> str:
 
 def write_plan(mission: Mission, vehicle=None) -> str:
     home, items = mission_items(mission, vehicle)
+    return plan_text(home, items, vehicle)
+
+
+def plan_text(home, items, vehicle=None) -> str:
+    """QGroundControl .plan JSON of ``home`` and ``items``, as :func:`waypoints_text`."""
     speeds = [p[1] for f, c, p in items if c == CMD_SPEED]
     cruise = float(getattr(vehicle, "cruise_speed_m_s", 0.0) or (speeds[0] if speeds else 1.0))
     out_items = []
@@ -174,6 +196,10 @@ def _mission_from_items(home, items, source, fmt, notes):
                 notes.append(f"{where}: DO_CHANGE_SPEED not in the form ArduSub accepts; skipped")
                 continue
             speed = p[1]
+            if len(records) == 1 and not math.isfinite(records[0]["speed_m_s"]):
+                # ArduSub runs the DO_ items after a NAV item while flying to it: a speed change
+                # right after the first waypoint applies to the leg to it
+                records[0]["speed_m_s"] = speed
             continue
         if cmd in CMD_SKIPPED:
             notes.append(f"{where}: {_cmd_name(cmd)} skipped")

@@ -188,8 +188,10 @@ def test_items_the_vehicle_refuses_are_read_leniently_and_linted(item, note):
     m = mavlink.read_waypoints(text, "odd.waypoints")
     assert any(n.startswith(note) for n in m.notes), m.notes
     findings = lint.lint_waypoints(text, None, "odd.waypoints")
-    assert findings and all(f.severity == "error" for f in findings)
-    assert any("line 3" in f.message for f in findings)
+    # errors, and only the warning that a speed change before the first waypoint is ignored
+    assert findings and any(f.severity == "error" for f in findings)
+    assert all(f.severity == "error" or f.rule == "ignored_item" for f in findings)
+    assert any("line 3" in f.message and f.severity == "error" for f in findings)
 
 
 def test_plan_reader_errors_name_the_key():
