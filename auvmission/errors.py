@@ -58,3 +58,15 @@ class ValidationFailed(AuvMissionError):
     def __init__(self, message: str, report=None):
         super().__init__(message)
         self.report = report
+
+
+class VehicleRefused(AuvMissionError):
+    """The vehicle refused a mission (an error ACK) or holds something else than the file."""
+
+    exit_code = 4
+
+
+class LinkError(AuvMissionError, ConnectionError):
+    """No answer from the vehicle on the link (no heartbeat, or a protocol timeout)."""
+
+    exit_code = 5

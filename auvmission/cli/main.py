@@ -16,6 +16,8 @@ COMMANDS = [
     ("vehicles", "vehicles"),
     ("export", "export"),
     ("validate", "validate"),
+    ("upload", "upload"),
+    ("download", "download"),
     ("evaluate", "evaluate"),
     ("plot", "plot"),
 ]

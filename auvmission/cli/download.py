@@ -1,0 +1,46 @@
+"""``auvmission download``: save the mission a vehicle holds, to validate like any other file."""
+
+from __future__ import annotations
+
+import click
+
+from .common import handle_errors, overwrite_option
+from .upload import _bar, baud_option, connect_option, timeout_option
+
+
+@click.command("download")
+@connect_option
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="File to save the vehicle's mission in: .waypoints or .plan.")
+@click.option("--vehicle", default="bluerov2", show_default=True,
+              help="Vehicle profile (name or .toml) for the cruise speed of a .plan.")
+@timeout_option
+@baud_option
+@overwrite_option
+@handle_errors
+def download(url, output, vehicle, timeout, baud, overwrite):
+    """Save the mission the vehicle at --connect holds (item 0 its home) as a .waypoints or
+    .plan file, to validate like any other file. Exit codes: 0 saved; 2 unusable input; 4 the
+    vehicle refused to send it; 5 no answer on the link."""
+    from pathlib import Path
+
+    from ..errors import InputError
+    from ..io import check_output
+    from ..link.items import write_items
+    from ..link.protocol import Link
+    from ..vehicle import load_vehicle
+
+    if Path(output).suffix.lower() not in (".waypoints", ".plan"):
+        raise InputError(f"{output}: save the vehicle's mission as .waypoints or .plan")
+    check_output(output, overwrite)
+    prof = load_vehicle(vehicle)
+    click.echo(f"waiting for a heartbeat on {url} (up to {timeout:g} s)")
+    with Link(url, heartbeat_timeout_s=timeout, baud=baud) as link:
+        bar = _bar("download", None)
+        try:
+            held = link.download(progress=lambda n: bar.update(n - bar.n))
+        finally:
+            bar.close()
+    fmt = write_items(held, output, prof, overwrite=overwrite)
+    click.echo(f"{len(held)} items (home and {len(held) - 1} mission items) saved to {output} "
+               f"({fmt})")

@@ -1,0 +1,126 @@
+"""``auvmission upload``: load a validated dive onto the vehicle over MAVLink and read it back
+(the link options are shared with ``download``)."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from .common import crs_option, handle_errors, overwrite_option, values_option, vehicle_option
+
+connect_option = click.option(
+    "--connect", "url", required=True, metavar="URL",
+    help="The vehicle's MAVLink link as pymavlink takes it: udpin:0.0.0.0:14550 (a BlueROV2 "
+    "through its companion computer), udp:HOST:PORT, tcp:HOST:PORT, or a serial device "
+    "(/dev/ttyACM0, with --baud).")
+timeout_option = click.option(
+    "--timeout", type=float, default=10.0, show_default=True,
+    help="Seconds to wait for the autopilot's heartbeat.")
+baud_option = click.option("--baud", type=int, default=115200, show_default=True,
+                           help="Baud rate of a serial link.")
+
+
+def _bar(label, total):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=label, unit="item", leave=False, file=sys.stderr)
+
+
+def _what_it_holds(link):
+    from ..errors import AuvMissionError
+    from ..link.compare import holds
+
+    try:
+        return holds(link.download())
+    except AuvMissionError:
+        return holds(None)
+
+
+@click.command("upload")
+@click.argument("mission_file", type=click.Path(dir_okay=False))
+@connect_option
+@click.option("--bathy", "bathy_path", required=True, type=click.Path(dir_okay=False),
+              help="Bathymetry raster of the dive site, for the validation before the upload.")
+@vehicle_option(required=True)
+@click.option("--force", is_flag=True, help="Upload the mission even if validation fails.")
+@click.option("--area", default=None, metavar="POLYGON",
+              help="Operating area the validation checks (as for `validate`).")
+@click.option("--avoid", multiple=True, metavar="ZONES",
+              help="No-go zones the validation checks (as for `validate`); repeatable.")
+@click.option("--avoid-buffer", type=float, default=None, metavar="M",
+              help="Clearance kept from the no-go zones (m). Default: the vehicle's zone_buffer_m.")
+@timeout_option
+@baud_option
+@values_option
+@crs_option
+@handle_errors
+def upload(mission_file, url, bathy_path, vehicle, force, area, avoid, avoid_buffer, timeout,
+           baud, values, raster_crs):
+    """Validate MISSION_FILE (.waypoints or .plan) and load it onto the vehicle at --connect
+    over the MAVLink mission protocol, then read it back and compare it item by item.
+
+    The validation is the gate, as for `export`: a failing mission is not uploaded (exit code 3)
+    unless --force; the vehicle accepts at upload items it will skip in flight. Item 0 is the
+    home. The read-back allows what ArduSub changes (its own home, param2 of NAV_WAYPOINT, the
+    frame of DO_ items, z to the centimetre) and nothing else. Exit codes: 0 the vehicle holds
+    the mission; 2 unusable input; 3 validation failed; 4 the vehicle refused the mission or
+    holds something else (the message says what it now holds); 5 no answer on the link.
+    """
+    from .. import formats
+    from ..errors import InputError, VehicleRefused
+    from ..field import field_geometry
+    from ..link.compare import ARDUSUB_CHANGES, differences
+    from ..link.items import read_items
+    from ..link.protocol import Link
+    from ..validate import bathymetry_for_mission, validate_file
+    from ..vehicle import load_vehicle
+
+    prof = load_vehicle(vehicle)
+    mission = formats.read(mission_file)
+    if mission.source_format not in formats.MAVLINK_FORMATS:
+        raise InputError(f"{mission_file}: only MAVLink mission files (.waypoints, .plan) are "
+                         "uploaded; write one with `auvmission export ... -o dive.waypoints`")
+    bathy = bathymetry_for_mission(mission, bathy_path, values=values, crs=raster_crs)
+    field = None
+    if avoid or area is not None:
+        buffer_m = prof.zone_buffer_m if avoid_buffer is None else avoid_buffer
+        field = field_geometry(bathy.crs, area=area, avoid=list(avoid) or None, buffer_m=buffer_m)
+    report = validate_file(mission_file, bathy, prof, mission=mission, field=field)
+    click.echo(report.to_text() if report.findings else f"validation: {report.verdict}")
+    if not report.passed and not force:
+        click.echo(f"error: the mission failed validation ({len(report.errors)} error(s)); nothing "
+                   "was uploaded (use --force to upload it anyway)", err=True)
+        sys.exit(3)
+    items = read_items(mission_file)
+    click.echo(f"waiting for a heartbeat on {url} (up to {timeout:g} s)")
+    with Link(url, heartbeat_timeout_s=timeout, baud=baud) as link:
+        click.echo(f"vehicle: system {link.target_system}, component {link.target_component}"
+                   + (" (ArduSub)" if link.is_ardusub else ""))
+        bar = _bar("upload", len(items))
+        try:
+            link.upload(items, progress=lambda n: bar.update(n - bar.n))
+        except VehicleRefused as exc:
+            bar.close()
+            raise VehicleRefused(f"{exc}; {_what_it_holds(link)}") from None
+        except BaseException:
+            bar.close()
+            raise
+        bar.close()
+        bar = _bar("read back", len(items))
+        try:
+            held = link.download(progress=lambda n: bar.update(n - bar.n))
+        finally:
+            bar.close()
+        diffs = differences(items, held, ardusub=link.is_ardusub)
+    if diffs:
+        for d in diffs:
+            click.echo(f"  read back: {d}")
+        raise VehicleRefused(f"the vehicle does not hold {mission_file} as validated "
+                             f"({len(diffs)} difference(s), first: {diffs[0]}); "
+                             "fix the link or the file and upload again")
+    click.echo(f"uploaded {len(items)} items (home and {len(items) - 1} mission items) and read "
+               "them back: identical" + (f" (allowing ArduSub's changes: "
+                                         f"{', '.join(ARDUSUB_CHANGES)})" if link.is_ardusub else ""))
+    if not report.passed:
+        click.echo("  uploaded DESPITE validation errors (--force)")
