@@ -253,14 +253,14 @@ def _draw_background(ax, fig, bathy, background, clusters=None, n_clusters=None)
 def plot_paths(bathy, paths: dict, path, background: str = "depth", clusters=None,
                title: str | None = None, overwrite: bool = False, n_clusters: int | None = None,
                field=None, corridors: dict | None = None, points: dict | None = None,
-               view=None):
+               view=None, marks=None):
     """Planned paths over the bathymetry (``background="depth"``: hillshaded depth colours with a
     colourbar in metres) or over the cluster raster (``"clusters"``: categorical colours), with a
     scale bar and easting/northing axes in the raster's CRS. ``paths``: name -> (n, 2) x, y.
     ``field``: the operating area and no-go zones (with their buffers) drawn over it;
     ``corridors``: name -> the drift corridor polygon of a path; ``points``: label -> (x, y)
     (the launch, the recovery point). ``view``: (xmin, xmax, ymin, ymax) shown (default: the
-    whole raster)."""
+    whole raster). ``marks``: (x, y, severity) of validator findings, marked as on the profile."""
     plt = _plt()
     extent = _extent(bathy.transform, bathy.shape)
     if view is not None:
@@ -274,6 +274,11 @@ def plot_paths(bathy, paths: dict, path, background: str = "depth", clusters=Non
     _scale_bar(ax, extent)
     _draw_field(ax, field, corridors, points)
     _draw_paths(ax, paths, halo_colour="white" if background == "depth" else "black")
+    for sev, colour, marker in (("error", "#d62728", "v"), ("warning", "#ff9f1c", "o")):
+        pts = np.array([(x, y) for x, y, sv in (marks or ()) if sv == sev], dtype=float)
+        if pts.size:
+            ax.plot(pts[:, 0], pts[:, 1], marker=marker, ms=8, color=colour, mec="black",
+                    ls="none", zorder=8, label=f"{sev} ({len(pts)})")
     ax.set_xlim(extent[0], extent[1])
     ax.set_ylim(extent[2], extent[3])
     handles, labels = ax.get_legend_handles_labels()

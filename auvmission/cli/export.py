@@ -37,6 +37,10 @@ from .common import (
 @click.option("--crs", "csv_crs", default=None,
               help="CSV only: latlon (default), utm, or EPSG:n for the coordinate columns.")
 @click.option("--force", is_flag=True, help="Write the mission even if validation fails.")
+@click.option("--report", "report_path", default=None, type=click.Path(dir_okay=False),
+              help="Also write the pre-dive report of the written file: one self-contained HTML "
+              "file (verdict, map, dive profile, findings, vehicle limits, SHA-256 of the file and "
+              "the bathymetry) that opens offline and prints.")
 @click.option("--budget", type=float, default=None, help="One-step export: distance budget (m).")
 @click.option("--planner", default="rrt", show_default=True, help="One-step export: planner.")
 @click.option("--iterations", type=int, default=None, help="One-step export: iterations per start "
@@ -56,7 +60,8 @@ from .common import (
 @crs_option(flag="--bathy-crs")
 @overwrite_option
 @handle_errors
-def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, force, budget,
+def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, force, report_path,
+           budget,
            planner, iterations, time_limit, restarts, seed, features, plan_out, launch, recover,
            recover_radius, avoid, avoid_buffer, area, values, raster_crs, overwrite):
     """Write SOURCE as VEHICLE's mission file, after replaying it against the bathymetry.
@@ -78,8 +83,9 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
 
     prof = load_vehicle(vehicle)
     check_output(output, overwrite)
-    if plan_out:
-        check_output(plan_out, overwrite)
+    for extra in (plan_out, report_path):
+        if extra:
+            check_output(extra, overwrite)
     opts = {"crs": csv_crs} if csv_crs else {}
     field = None
     if is_plan_file(source):
@@ -142,3 +148,9 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
     click.echo(f"  max depth       {t['max_depth_m']:.1f} m (replayed)")
     click.echo(f"  min altitude    {t['min_altitude_m']:.2f} m")
     click.echo(f"  written         {res.path}" + ("  (FORCED despite errors)" if not rep.passed else ""))
+    if report_path:
+        from ..report import write_report
+
+        write_report(report_path, rep, bathy, prof, field or plan.field_geometry(),
+                     mission_path=res.path, overwrite=overwrite)
+        click.echo(f"  report          {report_path}")

@@ -29,6 +29,10 @@ from .common import (
               help="Also write the report as JSON here.")
 @click.option("--profile", "profile_path", default=None, type=click.Path(dir_okay=False),
               help="Also draw the dive profile (PNG) with the findings marked.")
+@click.option("--report", "report_path", default=None, type=click.Path(dir_okay=False),
+              help="Also write the pre-dive report: one self-contained HTML file (verdict, map, "
+              "dive profile, findings, vehicle limits, SHA-256 of the file and the bathymetry) "
+              "that opens offline and prints.")
 @click.option("--area", default=None, metavar="POLYGON",
               help="Operating area (GeoJSON polygon, or a QGroundControl .plan's inclusion "
               "fence) the track, turn arcs included, must stay in. Default for a plan: its own.")
@@ -42,8 +46,8 @@ from .common import (
 @crs_option
 @overwrite_option
 @handle_errors
-def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, area, avoid,
-             avoid_buffer, values, raster_crs, overwrite):
+def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, report_path, area,
+             avoid, avoid_buffer, values, raster_crs, overwrite):
     """Replay MISSION_FILE (any mission file, or a plan from `auvmission plan`, turned into the
     vehicle's mission as `export` would) against the bathymetry and the vehicle before a dive.
 
@@ -61,7 +65,7 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, ar
     from ..validate import bathymetry_for_mission, validate, validate_file
     from ..vehicle import load_vehicle
 
-    for out in (json_path, profile_path):
+    for out in (json_path, profile_path, report_path):
         if out:
             check_output(out, overwrite)
     prof = load_vehicle(vehicle)
@@ -84,8 +88,8 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, ar
                              "the dive site: add --bathy BATHY.tif")
         mission = formats.read(mission_file, fmt=fmt)
         bathy = bathymetry_for_mission(mission, bathy_path, values=values, crs=raster_crs)
-        report = validate_file(mission_file, bathy, prof, fmt=fmt, mission=mission,
-                               field=given_field(bathy.crs, prof.zone_buffer_m))
+        field = given_field(bathy.crs, prof.zone_buffer_m)
+        report = validate_file(mission_file, bathy, prof, fmt=fmt, mission=mission, field=field)
     click.echo(report.to_text())
     if json_path:
         with atomic_write(json_path, overwrite) as fh:
@@ -96,4 +100,10 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, ar
 
         plot_profile(report, profile_path, overwrite=overwrite)
         click.echo(f"dive profile drawn in {profile_path}")
+    if report_path:
+        from ..report import write_report
+
+        write_report(report_path, report, bathy, prof, field, mission_path=mission_file,
+                     overwrite=overwrite)
+        click.echo(f"pre-dive report written to {report_path}")
     sys.exit(0 if report.passed else 1)
