@@ -23,7 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .field import Drift, drift_corridor
 from .io import atomic_write, sha256_file
+from .plot import plot_paths, plot_profile
 
 #: Keys of the report dict shown in their own sections (everything else: "More numbers").
 SHOWN = ("verdict", "mission", "vehicle", "source", "errors", "warnings", "totals", "findings")
@@ -120,9 +122,6 @@ def _png_data(draw) -> str:
 
 
 def _map(report, bathymetry, vehicle, field):
-    from .field import Drift, drift_corridor
-    from .plot import plot_paths
-
     prof = report.profile
     xy = np.column_stack([prof.x, prof.y])
     name = report.mission_name or "mission"
@@ -141,8 +140,6 @@ def _map(report, bathymetry, vehicle, field):
 
 
 def _profile(report):
-    from .plot import plot_profile
-
     return _png_data(lambda p: plot_profile(report, p, overwrite=True))
 
 

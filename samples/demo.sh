@@ -40,7 +40,8 @@ step "5. Pre-dive check of the file the Sparus II will load"
 avoid_opts=()
 if [ -n "$AVOID" ]; then avoid_opts+=(--avoid "$AVOID"); fi
 auv validate "$OUT/dive_sparus2.xml" --bathy "$BATHY" --vehicle sparus2 "${avoid_opts[@]}" \
-    --json "$OUT/validation_sparus2.json" --profile "$OUT/profile_sparus2.png" --overwrite
+    --json "$OUT/validation_sparus2.json" --profile "$OUT/profile_sparus2.png" \
+    --report "$OUT/report.html" --overwrite
 
 step "6. Figures"
 auv plot "$OUT/plan.geojson" -o "$OUT/plan_map.png" --overwrite

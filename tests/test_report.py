@@ -7,15 +7,13 @@ import base64
 import json
 import re
 
-import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import export_bluerov2_dive
 from lxml import html as lhtml
 
-from auvmission.bathymetry import Bathymetry
 from auvmission.cli.main import cli
 from auvmission.io import sha256_file
-from auvmission.plan import SurveyPlan
 
 
 def run(*args):
@@ -25,16 +23,7 @@ def run(*args):
 @pytest.fixture(scope="module")
 def site(crop_path, tmp_path_factory):
     folder = tmp_path_factory.mktemp("report")
-    b = Bathymetry.open(crop_path)
-    x0, y0, _, _ = b.bounds
-    pts = [(300, 300), (400, 320), (460, 420), (380, 500), (300, 440)]
-    plan = SurveyPlan(np.array([[x0 + a, y0 + c] for a, c in pts], float), b.crs,
-                      vehicle="bluerov2", bathymetry_sha256=b.sha256)
-    plan.save(folder / "plan.geojson", overwrite=True)
-    dive = folder / "dive.waypoints"
-    res = run("export", folder / "plan.geojson", "--bathy", crop_path, "--vehicle", "bluerov2",
-              "-o", dive, "--report", folder / "export.html")
-    assert res.exit_code == 0, res.output
+    dive = export_bluerov2_dive(crop_path, folder, "--report", folder / "export.html")
     lines = dive.read_text().splitlines()
     n = [i for i, ln in enumerate(lines) if ln.split("\t")[3:4] == ["16"]][2]
     f = lines[n].split("\t")
@@ -100,7 +89,7 @@ def check_page(text, doc, mission_file, bathy_file):
 
 
 def test_validate_report_of_a_failing_dive(site, crop_path, tmp_path):
-    folder, _, bad = site
+    _, _, bad = site
     out, js = tmp_path / "report.html", tmp_path / "report.json"
     res = run("validate", bad, "--bathy", crop_path, "--vehicle", "bluerov2", "--json", js,
               "--report", out)

@@ -7,7 +7,7 @@ import sys
 
 import click
 
-from .common import crs_option, handle_errors, overwrite_option, values_option, vehicle_option
+from .common import crs_option, handle_errors, values_option, vehicle_option
 
 connect_option = click.option(
     "--connect", "url", required=True, metavar="URL",

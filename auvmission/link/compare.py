@@ -14,6 +14,7 @@ float32 on the wire, compared at float32 precision). What ArduSub 4.1.2 changes 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -46,8 +47,6 @@ def _is_do(command) -> bool:
 
 def ardusub_normalised(item):
     """The item as ArduSub 4.1.2 gives it back (home aside): what an exact round trip yields."""
-    from dataclasses import replace
-
     params = list(item.params)
     frame = item.frame
     if item.command == mavlink.CMD_WAYPOINT:

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..errors import InputError, MissionFormatError
 from ..formats import mavlink
+from ..io import atomic_write
 
 #: Commands whose x/y are a position (sent as integers of 1e-7 degrees).
 NAV = (mavlink.CMD_WAYPOINT, mavlink.CMD_LAND) + mavlink.CMD_LOITERS
@@ -119,8 +120,6 @@ def _items_plan(text, source):
 def write_items(items, path, vehicle=None, overwrite=False) -> str:
     """Write what a vehicle holds (item 0 its home) as ``.waypoints`` or ``.plan`` (by the
     extension), with the writers of :mod:`auvmission.formats.mavlink`; returns the format."""
-    from ..io import atomic_write
-
     if not items:
         raise MissionFormatError("the vehicle holds no mission (not even a home); nothing to save")
     ext = Path(str(path)).suffix.lower()

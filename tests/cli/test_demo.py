@@ -9,6 +9,7 @@ from pathlib import Path
 import matplotlib.image as mpimg
 import numpy as np
 from lxml import etree
+from lxml import html as lxml_html
 from pymavlink import mavwp
 
 from auvmission.bathymetry import Bathymetry
@@ -57,6 +58,9 @@ def test_demo_script_on_a_small_site(tmp_path, crop_path):
     assert mavwp.MAVWPLoader().load(str(out / "dive_bluerov2.waypoints")) > 2
     assert (out / "waypoints.csv").read_text().startswith("seq,")
     assert json.loads((out / "validation_sparus2.json").read_text())["verdict"] == "PASS"
+    report = lxml_html.fromstring((out / "report.html").read_text())
+    assert report.body[0].text_content().startswith("PASS")
+    assert len(report.xpath("//img[starts-with(@src, 'data:image/png;base64,')]")) == 2
     for png in ("profile_sparus2.png", "plan_map.png", "plan_map_zoom.png",
                 "feature_distance.png"):
         img = mpimg.imread(out / png)

@@ -24,7 +24,7 @@ def test_speed_change_follows_the_first_waypoint(seed):
     and the first leg still reads back at the commanded speed."""
     m = random_mission(seed, modes=("depth",))
     rov = load_vehicle("bluerov2")
-    home, items = mavlink.mission_items(m, rov)
+    _, items = mavlink.mission_items(m, rov)
     cmds = [c for _, c, _ in items]
     first = cmds.index(ML.MAV_CMD_NAV_WAYPOINT)
     assert first == 0 and cmds[1] == ML.MAV_CMD_DO_CHANGE_SPEED

@@ -7,15 +7,14 @@ import numpy as np
 import pytest
 from ardusub_responder import ArduSubResponder, free_udp_port
 from click.testing import CliRunner
+from conftest import export_bluerov2_dive
 from pymavlink import mavutil, mavwp
 
-from auvmission.bathymetry import Bathymetry
 from auvmission.cli.main import cli
 from auvmission.errors import LinkError
 from auvmission.link.compare import ardusub_normalised, differences
 from auvmission.link.items import read_items
 from auvmission.link.protocol import Link
-from auvmission.plan import SurveyPlan
 
 ML = mavutil.mavlink
 
@@ -35,19 +34,7 @@ def assert_error(res, code, *fragments):
 
 @pytest.fixture(scope="module")
 def dive(crop_path, tmp_path_factory):
-    """A demo-style BlueROV2 dive: `auvmission export` of a survey over the crop."""
-    folder = tmp_path_factory.mktemp("link")
-    b = Bathymetry.open(crop_path)
-    x0, y0, _, _ = b.bounds
-    pts = [(300, 300), (400, 320), (460, 420), (380, 500), (300, 440)]
-    plan = SurveyPlan(np.array([[x0 + a, y0 + c] for a, c in pts], float), b.crs,
-                      vehicle="bluerov2", bathymetry_sha256=b.sha256)
-    plan.save(folder / "plan.geojson", overwrite=True)
-    out = folder / "dive.waypoints"
-    res = run("export", folder / "plan.geojson", "--bathy", crop_path, "--vehicle", "bluerov2",
-              "-o", out)
-    assert res.exit_code == 0, res.output
-    return out
+    return export_bluerov2_dive(crop_path, tmp_path_factory.mktemp("link"))
 
 
 def upload(dive, crop_path, port, *extra):
