@@ -68,9 +68,9 @@ def upload(mission_file, url, bathy_path, vehicle, force, area, avoid, avoid_buf
     holds something else (the message says what it now holds); 5 no answer on the link.
     """
     from .. import formats
-    from ..errors import InputError, VehicleRefused
+    from ..errors import InputError, LinkError, VehicleRefused
     from ..field import field_geometry
-    from ..link.compare import ARDUSUB_CHANGES, differences
+    from ..link.compare import ARDUSUB_CHANGES, differences, holds
     from ..link.items import read_items
     from ..link.protocol import Link
     from ..validate import bathymetry_for_mission, validate_file
@@ -103,6 +103,10 @@ def upload(mission_file, url, bathy_path, vehicle, force, area, avoid, avoid_buf
         except VehicleRefused as exc:
             bar.close()
             raise VehicleRefused(f"{exc}; {_what_it_holds(link)}") from None
+        except LinkError as exc:
+            bar.close()
+            raise LinkError(f"{exc}; what the vehicle now holds is unknown (part of the mission "
+                            "may be on it): upload again before the dive") from None
         except BaseException:
             bar.close()
             raise
@@ -117,8 +121,8 @@ def upload(mission_file, url, bathy_path, vehicle, force, area, avoid, avoid_buf
         for d in diffs:
             click.echo(f"  read back: {d}")
         raise VehicleRefused(f"the vehicle does not hold {mission_file} as validated "
-                             f"({len(diffs)} difference(s), first: {diffs[0]}); "
-                             "fix the link or the file and upload again")
+                             f"({len(diffs)} difference(s), first: {diffs[0]}); {holds(held)}; "
+                             "upload again, and do not dive this mission until they agree")
     click.echo(f"uploaded {len(items)} items (home and {len(items) - 1} mission items) and read "
                "them back: identical" + (f" (allowing ArduSub's changes: "
                                          f"{', '.join(ARDUSUB_CHANGES)})" if link.is_ardusub else ""))

@@ -2,7 +2,7 @@
 ArduSub 4.1.2 as it was seen in software-in-the-loop (``FORMATS.md``), over a real UDP socket.
 
 It sends heartbeats (submarine, ArduPilot) to the ground station's port, as a BlueROV2's
-companion computer does to ``udpin:0.0.0.0:14550``; item 0 is home and reads back as its own
+companion computer does to ``udpin:0.0.0.0:14550`` (or listens on TCP, ``transport="tcp"``); item 0 is home and reads back as its own
 home; it stores items as ArduSub does (param2 of NAV_WAYPOINT dropped, the frame of DO_ items 0,
 z kept to whole centimetres) and asks for items with ``MISSION_REQUEST`` (``request="int"``:
 ``MISSION_REQUEST_INT``). An item it has not asked for gets ``MAV_MISSION_INVALID_SEQUENCE`` and
@@ -44,14 +44,17 @@ def _is_do(cmd):
 
 class ArduSubResponder:
     def __init__(self, port, request="plain", fault=None, at=None,
-                 refuse_with=ML.MAV_MISSION_UNSUPPORTED, system=1, component=1, home=HOME):
+                 refuse_with=ML.MAV_MISSION_UNSUPPORTED, system=1, component=1, home=HOME,
+                 transport="udp"):
         self.port = port
         self.request = request
         self.fault = fault
         self.at = at
         self.refuse_with = refuse_with
         self.home = home
-        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=system,
+        # udp: it sends to the ground station's port (udpin there); tcp: it listens (tcp: there)
+        url = f"udpout:127.0.0.1:{port}" if transport == "udp" else f"tcpin:127.0.0.1:{port}"
+        self.conn = mavutil.mavlink_connection(url, source_system=system,
                                                source_component=component)
         self.stored = [self._home_item()]
         self.received = []  # (message type, seq or None) of everything the ground station sent

@@ -165,6 +165,32 @@ def test_the_validation_gate_comes_first(dive, crop_path, tmp_path):
     assert "DESPITE" in res.output
 
 
+def test_a_plan_file_over_tcp(crop_path, tmp_path):
+    """A QGroundControl .plan, uploaded over TCP, read back and downloaded as .plan."""
+    import json
+
+    plan = tmp_path / "dive.plan"
+    dive = export_bluerov2_dive(crop_path, tmp_path)
+    res = run("export", tmp_path / "plan.geojson", "--bathy", crop_path, "--vehicle", "bluerov2",
+              "-o", plan)
+    assert res.exit_code == 0, res.output
+    port = free_udp_port()
+    home = read_items(plan)[0]
+    with ArduSubResponder(port, transport="tcp", request="int",
+                          home=(home.lat - 1e-5, home.lon, 0.0)) as veh:
+        res = run("upload", plan, "--connect", f"tcp:127.0.0.1:{port}", "--bathy", crop_path,
+                  "--vehicle", "bluerov2", "--timeout", 5)
+        assert res.exit_code == 0, res.output + res.stderr
+        out = tmp_path / "held.plan"
+        res = run("download", "--connect", f"tcp:127.0.0.1:{port}", "-o", out, "--timeout", 5)
+        assert res.exit_code == 0, res.output + res.stderr
+    assert len(sent_items(veh)) == len(read_items(dive))
+    doc = json.loads(out.read_text())
+    assert doc["fileType"] == "Plan" and len(doc["mission"]["items"]) == len(read_items(dive)) - 1
+    res = run("validate", out, "--bathy", crop_path, "--vehicle", "bluerov2")
+    assert res.exit_code == 0, res.output
+
+
 def test_link_resends_then_gives_up_when_the_vehicle_falls_silent(dive):
     port = free_udp_port()
     items = read_items(dive)
