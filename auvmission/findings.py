@@ -28,7 +28,7 @@ RULES = {
     "descent_too_steep": (ERROR, "profile descends more steeply than the vehicle can dive"),
     "turn": (WARNING, "turn the vehicle cannot make within the waypoint tolerance"),
     "leg_too_long": (ERROR, "leg longer than the vehicle's software accepts"),
-    "endurance": (ERROR, "mission beyond the vehicle's endurance less its reserve"),
+    "energy_reserve": (ERROR, "the dive's energy eats into the battery's reserve"),
     "format": (ERROR, "file breaks a rule the vehicle's software enforces"),
     "zero_length_leg": (WARNING, "zero-length leg"),
     "duplicate_waypoint": (WARNING, "duplicate waypoint"),
@@ -37,6 +37,10 @@ RULES = {
     "unsafe_within_drift": (ERROR, "within the navigation-drift radius of the track the seafloor "
                                    "is unknown or too shallow, or a zone or the area's boundary "
                                    "is that close"),
+    "payload_switching": (WARNING, "the imaging payload is off over a survey leg or on over a "
+                                   "transit"),
+    "imaging_altitude": (WARNING, "over an imaged leg the altitude leaves the band where the "
+                                  "images overlap and are usable"),
 }
 
 @dataclass
@@ -118,8 +122,17 @@ class Report:
         t = self.totals
         lines += [
             "",
-            f"distance {t['distance_m']:.0f} m, duration {t['duration_s'] / 60:.1f} min, "
-            f"endurance used {t['endurance_used_pct']:.1f} %",
+            f"distance {t['distance_m']:.0f} m, duration {t['duration_s'] / 60:.1f} min",
+        ]
+        if "energy_used_pct" in t:
+            from .energy import describe
+
+            lines.append(describe(t))
+        if "images" in t:
+            from .payload import describe as imaging
+
+            lines.append(imaging(t))
+        lines += [
             f"minimum altitude {_fmt(t['min_altitude_m'])} m at {_fmt(t['min_altitude_along_m'], 0)} m "
             f"along track, maximum depth {_fmt(t['max_depth_m'])} m",
             f"maximum rise {_fmt(t['max_rise_pct'])} %, maximum descent {_fmt(t['max_descent_pct'])} %",

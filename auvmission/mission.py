@@ -15,6 +15,8 @@ Conventions
   its dive there), ``"transit"`` (reached by a go-to, such as the descent to the first waypoint),
   ``"survey"`` (a straight survey leg from the previous waypoint) and ``"end"`` (surfacing at the
   last waypoint).
+- ``imaging``: whether the imaging payload is on over the leg (None: the source does not say);
+  ``actions``: ``(id, params)`` of the vehicle actions run on arrival (read from COLA2 files).
 - ``along_track_m`` is the cumulative horizontal distance. ``eta_s`` is the cumulative time at
   each leg's speed, over the leg's 3-D length where both ends have a known depth (depth or surface
   mode) and its horizontal length otherwise (the depth of an altitude-mode waypoint is not known
@@ -88,6 +90,8 @@ class MissionWaypoint:
     kind: str = "survey"
     along_track_m: float = 0.0
     eta_s: float = 0.0
+    imaging: bool | None = None
+    actions: tuple = ()
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -195,6 +199,7 @@ class Mission:
                 depth_m=r.get("depth_m"), altitude_m=r.get("altitude_m"),
                 speed_m_s=float(r.get("speed_m_s", math.nan)),
                 tolerance_m=float(r.get("tolerance_m", math.nan)), kind=r.get("kind", "survey"),
+                imaging=r.get("imaging"), actions=tuple(r.get("actions", ())),
             )
             for r, lo, la, xx, yy in zip(records, lon, lat, x, y)
         ]
@@ -324,6 +329,9 @@ class Mission:
         wps = [make(0, "start", "surface")]
         wps += [make(j, kind(j), str(wmode[j])) for j in range(m + 1)]
         wps.append(make(m, "end", "surface"))
+        if getattr(vehicle, "payload", None) is not None:
+            for w in wps:  # the payload is on over the survey legs only
+                w.imaging = w.kind == "survey"
         name = f"{vehicle.name}-{getattr(plan, 'planner', 'plan')}"
         mission = cls(wps, crs_to_string(plan_crs), vehicle=vehicle.name, name=name)
         n_split = len(pts) - len(wp)

@@ -47,7 +47,9 @@ from .findings import ERROR, RULES, WARNING, Finding, Report
 from .formats import lint
 from .geo import from_lonlat, to_lonlat
 from .io import jsonable
+from .energy import dive_energy
 from .legs import n_steps
+from .payload import imaging_summary, leg_imaging, min_valid_altitude_m
 
 __all__ = ["ERROR", "RULES", "WARNING", "Finding", "Profile", "Report", "bathymetry_for_mission",
            "validate", "validate_file"]
@@ -62,6 +64,8 @@ INCLINE_BASELINE_CELLS = 2.0
 #: exactly at a limit reads back a few micrometres longer or a few millionths of a percent
 #: steeper; that is not a finding.
 INCLINE_TOLERANCE_PCT = 0.01
+#: Slack (m) on the altitude band where the images are valid (rule ``imaging_altitude``).
+ALTITUDE_TOLERANCE_M = 0.01
 
 
 @dataclass
@@ -191,20 +195,35 @@ def validate(mission, bathymetry, vehicle, format_findings=None, source=None,
         findings += _drift_seafloor_findings(place, bathymetry, wps, s, px, py, leg, depth,
                                              radius, vehicle, known, underwater, profile)
 
-    # --- totals and endurance
+    # --- the imaging payload
+    imaged = leg_imaging(mission, vehicle)
+    imaging = None
+    if vehicle.payload is not None:
+        findings += _payload_findings(place, vehicle, kinds, imaged, leg_len, xy, cum)
+        findings += _imaging_altitude_findings(place, vehicle, imaged, s, px, py, leg, altitude,
+                                               known & underwater)
+        imaging = imaging_summary(xy, imaged[1:], vehicle.payload, vehicle)
+
+    # --- totals, duration and energy
     vertical = float(np.abs(np.diff(depth)).sum())
     horiz = float(s[-1]) if s.size else 0.0
     # vertical-only legs (dive and surfacing) add their depth change
     distance = horiz + _vertical_only_distance(wps, depth, s, leg, groups)
     speeds = np.array([w.speed_m_s if _pos(w.speed_m_s) else vehicle.cruise_speed_m_s for w in wps])
-    ds = np.diff(s, prepend=s[0] if s.size else 0.0)
-    duration = float((ds / speeds[leg]).sum()) + _vertical_only_time(wps, depth, s, leg, speeds,
-                                                                      groups)
+    timing = _dive_time(wps, xy, leg_len, s, leg, depth, speeds, groups, vehicle, turn_findings)
+    duration = timing["duration_s"]
+    imaging_s = float((leg_len / speeds[1:])[imaged[1:]].sum()) if imaging is not None else 0.0
+    power = dive_energy(vehicle, duration, imaging_s)
     usable = vehicle.usable_endurance_m
-    if distance > usable + 1e-6:
+    if power["margin_pct"] < -1e-9:
+        what = (f"{power['energy_wh']:.0f} Wh of {power['battery_wh']:.0f} Wh; "
+                f"{power['usable_wh']:.0f} Wh usable" if power["energy_wh"] is not None else
+                f"{power['energy_used_pct']:.1f} % of the endurance; "
+                f"{power['usable_pct']:.0f} % usable")
         findings.append(Finding(
-            "endurance", ERROR, f"mission is {distance:.0f} m; {vehicle.name} has {usable:.0f} m "
-            f"after its reserve", distance, usable, len(wps) - 1,
+            "energy_reserve", ERROR, f"the dive ({duration / 60:.1f} min) needs {what}: it eats "
+            f"{-power['margin_pct']:.1f} % of the battery into the {vehicle.reserve_fraction * 100:g} "
+            "% reserve (shorten it)", power["energy_used_pct"], power["usable_pct"], len(wps) - 1,
             along_track_m=float(horiz)))
     for f in format_findings or []:
         findings.append(f)
@@ -233,11 +252,109 @@ def validate(mission, bathymetry, vehicle, format_findings=None, source=None,
         "waypoints": len(wps),
         "samples": int(s.size),
         "max_drift_radius_m": float(radius.max()) if s.size else 0.0,
+        **{k: v for k, v in timing.items() if k != "duration_s"},
+        **power,
+        "reserve_pct": vehicle.reserve_fraction * 100.0,
+        "imaging_s": imaging_s,
     }
+    if imaging is not None:
+        totals.update(imaging)
     order = {ERROR: 0, WARNING: 1}
     findings.sort(key=lambda f: (order.get(f.severity, 2),
                                  f.along_track_m if f.along_track_m is not None else -1.0))
     return Report(findings, totals, getattr(mission, "name", ""), vehicle.name, source, profile)
+
+
+def _payload_findings(place, vehicle, kinds, imaged, leg_len, xy, cum) -> list:
+    """``payload_switching``: the payload on over every survey leg and off over the transits
+    (legs with length; the dive and the surfacing in place are not imaging). One finding per
+    run of legs with the same problem."""
+    out = []
+    k = 1
+    n = len(kinds)
+    while k < n:
+        bad = None
+        if leg_len[k - 1] >= ZERO_LENGTH_M:
+            if kinds[k] == "survey" and not imaged[k]:
+                bad = "off over the survey legs"
+            elif kinds[k] != "survey" and imaged[k]:
+                bad = "on over the transit legs"
+        if bad is None:
+            k += 1
+            continue
+        j = k
+        while j + 1 < n and leg_len[j] >= ZERO_LENGTH_M and (
+                (kinds[j + 1] == "survey") == (kinds[k] == "survey")) and \
+                bool(imaged[j + 1]) == bool(imaged[k]):
+            j += 1
+        length = float(cum[j] - cum[k - 1])
+        out.append(place.finding(
+            "payload_switching", f"the imaging payload is {bad} to waypoints {k}-{j} "
+            f"({length:.0f} m)" if j > k else f"the imaging payload is {bad[:-1]} to waypoint {k} "
+            f"({length:.0f} m)", length, None, k, xy[k - 1], cum[k - 1], cum[j]))
+        k = j + 1
+    return out
+
+
+def _imaging_altitude_findings(place, vehicle, imaged, s, px, py, leg, altitude, ok) -> list:
+    """``imaging_altitude``: over the imaged legs the altitude stays where the images are
+    valid: not below the altitude at which the trigger spacing still gives the overlap, not
+    above the payload's ``max_altitude_m``."""
+    payload = vehicle.payload
+    lo = min_valid_altitude_m(payload, vehicle)
+    hi = float(payload.max_altitude_m)
+    on = imaged[leg] & ok & np.isfinite(altitude)
+    tol = ALTITUDE_TOLERANCE_M
+    out = place.runs("imaging_altitude", on & (altitude < lo - tol), s, px, py, leg, altitude, lo,
+                     "imaging at {worst:.2f} m, below the {limit:.2f} m where the images still "
+                     f"overlap {payload.overlap_pct:g} %, for {{len:.0f}} m", worst="min")
+    out += place.runs("imaging_altitude", on & (altitude > hi + tol), s, px, py, leg, altitude, hi,
+                      "imaging at {worst:.2f} m, above the payload's {limit:.2f} m, for "
+                      "{len:.0f} m", worst="max")
+    return out
+
+
+def _dive_time(wps, xy, leg_len, s, leg, depth, speeds, groups, vehicle, turn_findings) -> dict:
+    """Duration of the replayed dive and its parts (module notes, "Duration")."""
+    n = s.size
+    ds = np.diff(s, prepend=s[0] if n else 0.0)
+    dz = np.diff(depth, prepend=depth[0] if n else 0.0)
+    vz = np.where(dz < 0, vehicle.ascent_speed_m_s, vehicle.descent_speed_m_s)
+    horizontal = ds / speeds[leg]
+    along = np.maximum(horizontal, np.abs(dz) / vz)
+    moving = ds > 1e-12
+    track = float(horizontal[moving].sum())
+    climb = float((along - horizontal)[moving].sum())  # where the depth change is the slower
+    in_place = 0.0
+    for k, change in _vertical_only(wps, depth, s, groups, signed=True):
+        in_place += abs(change) / (vehicle.ascent_speed_m_s if change < 0 else
+                                   vehicle.descent_speed_m_s)
+    # legs that move, and the heading change at each waypoint between two of them
+    mv = [k for k in range(1, len(wps)) if leg_len[k - 1] >= ZERO_LENGTH_M]
+    a = max(vehicle.acceleration_m_s2, 1e-9)
+    omega = math.radians(vehicle.max_turn_rate_deg_s)
+    corners = []  # (waypoint, heading change in radians, speed in, speed out)
+    for p, q in zip(mv[:-1], mv[1:]):
+        if not all(leg_len[j - 1] < ZERO_LENGTH_M for j in range(p + 1, q)):
+            continue
+        u_in = (xy[p] - xy[p - 1]) / leg_len[p - 1]
+        u_out = (xy[q] - xy[q - 1]) / leg_len[q - 1]
+        corners.append((p, abs(_turn_geometry(u_in, u_out)), speeds[p], speeds[q]))
+    accel = turns = 0.0
+    if mv:
+        # from rest at the start of the first moving leg, to rest at the end of the last
+        accel += speeds[mv[0]] / (2 * a) + speeds[mv[-1]] / (2 * a)
+    pivots = {f.waypoint for f in turn_findings}
+    for p, delta, v_in, v_out in corners:
+        if vehicle.stops_at_waypoints or p in pivots:
+            # brake to the waypoint, yaw in place, accelerate on the next leg
+            accel += v_in / (2 * a) + v_out / (2 * a)
+            turns += delta / omega
+    total = track + climb + in_place + accel + turns
+    return {"duration_s": total, "duration_track_s": track, "duration_climb_s": climb,
+            "duration_vertical_s": in_place, "duration_acceleration_s": accel,
+            "duration_turns_s": turns, "stops": int(sum(
+                1 for p, *_ in corners if vehicle.stops_at_waypoints or p in pivots) + (2 if mv else 0))}
 
 
 def _field_findings(place, field, s, px, py, leg, radius) -> list:
@@ -589,14 +706,16 @@ def _leg_start_depth(wps, k):
     return None
 
 
-def _vertical_only(wps, depth, s, groups):
-    """(leg, depth change) of each vertical-only (zero-length) leg after the first waypoint."""
+def _vertical_only(wps, depth, s, groups, signed=False):
+    """(leg, depth change) of each vertical-only (zero-length) leg after the first waypoint;
+    the change is positive down when ``signed``, else its size."""
     out = []
     for k in range(1, len(wps)):
         sel = groups.get(k)
         if sel is not None and float(s[sel].max() - s[sel].min()) < ZERO_LENGTH_M:
             prev = depth[sel[0] - 1] if sel[0] > 0 else 0.0
-            out.append((k, abs(float(depth[sel[-1]]) - float(prev))))
+            change = float(depth[sel[-1]]) - float(prev)
+            out.append((k, change if signed else abs(change)))
     return out
 
 
@@ -605,14 +724,6 @@ def _vertical_only_distance(wps, depth, s, leg, groups=None):
     total = 0.0
     for _, dz in _vertical_only(wps, depth, s, groups):
         total += dz
-    return total
-
-
-def _vertical_only_time(wps, depth, s, leg, speeds, groups=None):
-    groups = _leg_groups(leg) if groups is None else groups
-    total = 0.0
-    for k, dz in _vertical_only(wps, depth, s, groups):
-        total += dz / speeds[k]
     return total
 
 

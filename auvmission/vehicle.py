@@ -18,8 +18,14 @@ File layout::
     max_depth_m = 200.0
     max_rise_pct = 15.0
     max_descent_pct = 30.0
-    endurance_h = 8.0                # or endurance_m (one of the two)
+    endurance_h = 8.0                # or endurance_m, or the battery below (one of the three)
     reserve_pct = 20.0
+    descent_speed_m_s = 0.3          # vertical speed diving in place at the start
+    ascent_speed_m_s = 0.3           # vertical speed surfacing at the end
+    acceleration_m_s2 = 0.25         # mean acceleration from rest to cruise speed (and braking)
+    battery_capacity_wh = 1400.0     # optional, with the two powers (then no endurance_*)
+    cruise_power_w = 130.0           # propulsion draw at cruise speed
+    hotel_power_w = 45.0             # everything else (computers, sensors, lights off)
     waypoint_tolerance_m = 3.0
     max_leg_length_m = 750.0
     nav_drift_pct = 1.0              # horizontal error growth, % of the distance since the fix
@@ -31,6 +37,18 @@ File layout::
     [software]
     altitude_mode = true             # the vehicle can fly legs at an altitude above the seabed
     terrain_frame = false            # MAVLink frame 10 (terrain altitude) supported
+    stops_at_waypoints = false       # optional (default true): the vehicle brakes to each waypoint
+
+    [payload]                        # optional: the imaging payload (see PayloadSpec)
+    fov_along_deg = 50.0
+    fov_across_deg = 65.0
+    overlap_pct = 60.0
+    image_rate_hz = 2.0              # or trigger_distance_m (one of the two)
+    max_altitude_m = 6.0             # images above this altitude are unusable
+    power_w = 20.0                   # optional (default 0): extra draw while imaging
+    start_actions = [{ id = "/sparus2/bag_recorder/enable_logs" }]   # COLA2 vehicles
+    stop_actions = [{ id = "/sparus2/bag_recorder/disable_logs" }]
+    # mavlink_command = "DO_SET_CAM_TRIGG_DIST"                      # MAVLink vehicles
 """
 
 from __future__ import annotations
@@ -39,6 +57,7 @@ import difflib
 import math
 import tomllib
 from dataclasses import dataclass, fields
+from dataclasses import replace as _replace
 from pathlib import Path
 
 from .errors import VehicleError
@@ -67,17 +86,41 @@ _NUMBERS = {
     "nav_drift_pct": ("%", "nav_drift", 0.0, False),
     "initial_position_error_m": ("m", "initial_position_error", 0.0, False),
     "zone_buffer_m": ("m", "zone_buffer", 0.0, False),
+    "descent_speed_m_s": ("m/s", "descent_speed", 0.0, True),
+    "ascent_speed_m_s": ("m/s", "ascent_speed", 0.0, True),
+    "acceleration_m_s2": ("m/s^2", "acceleration", 0.0, True),
 }
+#: The battery: all three or none (then an endurance_* key).
+_BATTERY = {
+    "battery_capacity_wh": ("Wh", "battery_capacity", 0.0, True),
+    "cruise_power_w": ("W", "cruise_power", 0.0, True),
+    "hotel_power_w": ("W", "hotel_power", 0.0, False),
+}
+_PAYLOAD_NUMBERS = {
+    "fov_along_deg": ("deg", "fov_along", 0.0, True),
+    "fov_across_deg": ("deg", "fov_across", 0.0, True),
+    "overlap_pct": ("%", "overlap", 0.0, False),
+    "max_altitude_m": ("m", "max_altitude", 0.0, True),
+    "power_w": ("W", "power", 0.0, False),
+    "image_rate_hz": ("Hz", "image_rate", 0.0, True),
+    "trigger_distance_m": ("m", "trigger_distance", 0.0, True),
+}
+_PAYLOAD_KEYS = set(_PAYLOAD_NUMBERS) | {"mavlink_command", "start_actions", "stop_actions"}
+#: MAVLink commands that start and stop the camera, and the software that runs them in a
+#: mission (README, "Switching the payload"): ArduSub runs DO_SET_CAM_TRIGG_DIST in AUTO.
+MAVLINK_CAMERA_COMMANDS = ("DO_SET_CAM_TRIGG_DIST",)
 _ENDURANCE = {
     "endurance_m": ("m", "endurance", 0.0, True),
     "endurance_h": ("h", "endurance", 0.0, True),
 }
 _STRINGS = ("name", "description", "default_format")
-_TOP_KEYS = set(_NUMBERS) | set(_ENDURANCE) | set(_STRINGS) | {"software", "actions"}
-_SOFTWARE_KEYS = ("altitude_mode", "terrain_frame")
+_TOP_KEYS = set(_NUMBERS) | set(_ENDURANCE) | set(_BATTERY) | set(_STRINGS) | \
+    {"software", "actions", "payload"}
+_SOFTWARE_KEYS = ("altitude_mode", "terrain_frame", "stops_at_waypoints")
+_SOFTWARE_OPTIONAL = {"stops_at_waypoints": True}
 _ACTION_KEYS = ("id", "params")
 _BASES = {}
-for _k, (_u, _b, _lo, _st) in {**_NUMBERS, **_ENDURANCE}.items():
+for _k, (_u, _b, _lo, _st) in {**_NUMBERS, **_ENDURANCE, **_BATTERY}.items():
     _BASES.setdefault(_b, []).append(_k)
 
 
@@ -87,6 +130,23 @@ class ActionSpec:
 
     id: str
     params: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class PayloadSpec:
+    """The imaging payload: a downward camera, how often it can image and how the vehicle
+    software switches it on and off (:mod:`auvmission.payload` computes with it)."""
+
+    fov_along_deg: float
+    fov_across_deg: float
+    overlap_pct: float
+    max_altitude_m: float
+    power_w: float = 0.0
+    image_rate_hz: float | None = None  # one of these two
+    trigger_distance_m: float | None = None
+    mavlink_command: str | None = None  # MAVLink vehicles
+    start_actions: tuple[ActionSpec, ...] = ()  # COLA2 vehicles
+    stop_actions: tuple[ActionSpec, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -119,6 +179,22 @@ class VehicleProfile:
     initial_position_error_m: float = 0.0
     #: default clearance kept from no-go zones (``--avoid-buffer``), m
     zone_buffer_m: float = 0.0
+    #: vertical speeds of the dive and the surfacing (m/s) and the mean acceleration (m/s^2)
+    descent_speed_m_s: float = 0.0
+    ascent_speed_m_s: float = 0.0
+    acceleration_m_s2: float = 0.0
+    #: whether the vehicle software brakes to each waypoint before the next leg
+    stops_at_waypoints: bool = True
+    #: the battery (Wh) and the draws (W); None when the profile gives an endurance instead
+    battery_capacity_wh: float | None = None
+    cruise_power_w: float | None = None
+    hotel_power_w: float | None = None
+    payload: PayloadSpec | None = None
+
+    @property
+    def endurance_s(self) -> float:
+        """Time the battery lasts at cruise speed (s)."""
+        return self.endurance_m / self.cruise_speed_m_s
 
     @property
     def usable_endurance_m(self) -> float:
@@ -165,7 +241,14 @@ class VehicleProfile:
             ("max_rise_pct", f"{self.max_rise_pct:g}", "% along track"),
             ("max_descent_pct", f"{self.max_descent_pct:g}", "% along track"),
         ]
-        if self.endurance_h is not None:
+        if self.battery_capacity_wh is not None:
+            rows += [
+                ("battery_capacity_wh", f"{self.battery_capacity_wh:g}", "Wh"),
+                ("cruise_power_w", f"{self.cruise_power_w:g}", "W (propulsion at cruise speed)"),
+                ("hotel_power_w", f"{self.hotel_power_w:g}", "W (everything else)"),
+                ("endurance_h", f"{self.endurance_s / 3600:.2f}", "h (derived)"),
+            ]
+        elif self.endurance_h is not None:
             rows.append(("endurance_h", f"{self.endurance_h:g}", "h"))
         rows += [
             ("endurance_m", f"{self.endurance_m:.0f}", "m"),
@@ -176,10 +259,36 @@ class VehicleProfile:
             ("nav_drift_pct", f"{self.nav_drift_pct:g}", "% of the distance since the fix"),
             ("initial_position_error_m", f"{self.initial_position_error_m:g}", "m at launch"),
             ("zone_buffer_m", f"{self.zone_buffer_m:g}", "m from no-go zones"),
+            ("descent_speed_m_s", f"{self.descent_speed_m_s:g}", "m/s (the dive)"),
+            ("ascent_speed_m_s", f"{self.ascent_speed_m_s:g}", "m/s (the surfacing)"),
+            ("acceleration_m_s2", f"{self.acceleration_m_s2:g}", "m/s^2"),
             ("default_format", self.default_format, ""),
             ("altitude_mode", str(self.altitude_mode).lower(), "bool"),
             ("terrain_frame", str(self.terrain_frame).lower(), "bool"),
+            ("stops_at_waypoints", str(self.stops_at_waypoints).lower(), "bool"),
         ]
+        p = self.payload
+        if p is not None:
+            rows += [
+                ("payload.fov_along_deg", f"{p.fov_along_deg:g}", "deg"),
+                ("payload.fov_across_deg", f"{p.fov_across_deg:g}", "deg"),
+                ("payload.overlap_pct", f"{p.overlap_pct:g}", "% along track"),
+            ]
+            if p.image_rate_hz is not None:
+                rows.append(("payload.image_rate_hz", f"{p.image_rate_hz:g}", "Hz"))
+            else:
+                rows.append(("payload.trigger_distance_m", f"{p.trigger_distance_m:g}", "m"))
+            rows += [
+                ("payload.max_altitude_m", f"{p.max_altitude_m:g}", "m above the seabed"),
+                ("payload.power_w", f"{p.power_w:g}", "W while imaging"),
+            ]
+            if p.mavlink_command:
+                rows.append(("payload.mavlink_command", p.mavlink_command, ""))
+            for what, acts in (("start_actions", p.start_actions), ("stop_actions", p.stop_actions)):
+                for i, a in enumerate(acts):
+                    rows.append((f"payload.{what}[{i}]", f"{a.id} {list(a.params)}", ""))
+        else:
+            rows.append(("payload", "none", ""))
         if self.actions:
             for i, a in enumerate(self.actions):
                 rows.append((f"actions[{i}]", f"{a.id} {list(a.params)}", ""))
@@ -194,6 +303,9 @@ class VehicleProfile:
             v = getattr(self, f.name)
             if f.name == "actions":
                 v = [{"id": a.id, "params": list(a.params)} for a in v]
+            elif f.name == "payload" and v is not None:
+                v = {k: ([{"id": a.id, "params": list(a.params)} for a in x]
+                         if k.endswith("_actions") else x) for k, x in vars(v).items()}
             out[f.name] = v
         out["usable_endurance_m"] = self.usable_endurance_m
         out["min_turn_radius_m"] = self.min_turn_radius_m
@@ -252,7 +364,7 @@ def _unknown_key_fix(key: str, known) -> str:
     # A unit missing or in the wrong unit: the key's base name matches a known key's base.
     for base, keys in _BASES.items():
         if key == base or (key.startswith(base + "_") and key not in keys):
-            units = " or ".join(f"'{k}' ({({**_NUMBERS, **_ENDURANCE})[k][0]})" for k in keys)
+            units = " or ".join(f"'{k}' ({({**_NUMBERS, **_ENDURANCE, **_BATTERY})[k][0]})" for k in keys)
             if key == base:
                 return f"the key name has no unit; use {units}"
             return f"unsupported unit in the key name; use {units}"
@@ -295,9 +407,18 @@ def _parse(path: Path) -> VehicleProfile:
         if key not in data:
             raise _err(path, key, "missing", f"add '{key}' to the profile")
     end_keys = [k for k in _ENDURANCE if k in data]
-    if not end_keys:
+    bat_keys = [k for k in _BATTERY if k in data]
+    if bat_keys and len(bat_keys) < len(_BATTERY):
+        missing = [k for k in _BATTERY if k not in data][0]
+        raise _err(path, missing, "missing (the battery needs battery_capacity_wh, "
+                   "cruise_power_w and hotel_power_w)", f"add '{missing}' or remove the other two")
+    if bat_keys and end_keys:
+        raise _err(path, end_keys[0], "an endurance and a battery given",
+                   "keep the battery (the endurance follows from it) or the endurance, not both")
+    if not end_keys and not bat_keys:
         raise _err(path, "endurance_m", "missing (no endurance given)",
-                   "add 'endurance_m' (distance) or 'endurance_h' (time at cruise speed)")
+                   "add 'endurance_m' (distance), 'endurance_h' (time at cruise speed) or the "
+                   "battery (battery_capacity_wh, cruise_power_w, hotel_power_w)")
     if len(end_keys) > 1:
         raise _err(path, "endurance_h", "both endurance_m and endurance_h given",
                    "keep only one of them")
@@ -311,14 +432,21 @@ def _parse(path: Path) -> VehicleProfile:
         raise _err(path, "name", "empty name", "give a non-empty name or remove the key")
 
     nums = {k: _number(path, data, k, spec) for k, spec in _NUMBERS.items()}
-    ekey = end_keys[0]
-    evalue = _number(path, data, ekey, _ENDURANCE[ekey])
-    if ekey == "endurance_h":
-        endurance_m = evalue * 3600.0 * nums["cruise_speed_m_s"]
-        endurance_h = evalue
-    else:
-        endurance_m = evalue
+    battery = {k: _number(path, data, k, spec) for k, spec in _BATTERY.items() if k in data}
+    if battery:
+        hours = battery["battery_capacity_wh"] / (battery["cruise_power_w"]
+                                                   + battery["hotel_power_w"])
+        endurance_m = hours * 3600.0 * nums["cruise_speed_m_s"]
         endurance_h = None
+    else:
+        ekey = end_keys[0]
+        evalue = _number(path, data, ekey, _ENDURANCE[ekey])
+        if ekey == "endurance_h":
+            endurance_m = evalue * 3600.0 * nums["cruise_speed_m_s"]
+            endurance_h = evalue
+        else:
+            endurance_m = evalue
+            endurance_h = None
 
     if nums["min_safe_altitude_m"] > nums["survey_altitude_m"]:
         raise _err(path, "min_safe_altitude_m",
@@ -351,35 +479,16 @@ def _parse(path: Path) -> VehicleProfile:
             raise _err(path, f"software.{key}", "not a [software] key",
                        f"remove it (known: {', '.join(_SOFTWARE_KEYS)})")
     for key in _SOFTWARE_KEYS:
+        if key not in sw and key in _SOFTWARE_OPTIONAL:
+            continue
         if key not in sw:
             raise _err(path, f"software.{key}", "missing", f"add {key} = true|false under [software]")
         if not isinstance(sw[key], bool):
             raise _err(path, f"software.{key}", f"expected true or false, got {sw[key]!r}",
                        "write a TOML boolean (lowercase, no quotes)")
 
-    raw_actions = data.get("actions", [])
-    if not isinstance(raw_actions, list):
-        raise _err(path, "actions", "expected a list of [[actions]] tables",
-                   "write [[actions]] tables with id and params, or actions = []")
-    actions = []
-    for i, a in enumerate(raw_actions):
-        key = f"actions[{i}]"
-        if not isinstance(a, dict):
-            raise _err(path, key, "expected a table", "write [[actions]] with id = \"...\" and params = [...]")
-        for k in a:
-            if k not in _ACTION_KEYS:
-                raise _err(path, f"{key}.{k}", "not an action key", "use only id and params")
-        aid = a.get("id")
-        if not isinstance(aid, str) or not aid.strip():
-            raise _err(path, f"{key}.id", "missing or empty action id",
-                       "give the vehicle's real service name, e.g. id = \"/vehicle/service\"")
-        params = a.get("params", [])
-        if not isinstance(params, list) or any(
-            isinstance(p, (dict, list)) or (isinstance(p, str) and not p.strip()) for p in params
-        ):
-            raise _err(path, f"{key}.params", "expected a list of non-empty strings or numbers",
-                       "write params = [\"value\", ...] or params = []")
-        actions.append(ActionSpec(aid.strip(), tuple(_param_text(p) for p in params)))
+    actions = _actions(path, data.get("actions", []), "actions")
+    payload = _payload(path, data["payload"], fmt, nums) if "payload" in data else None
 
     return VehicleProfile(
         name=name,
@@ -400,12 +509,132 @@ def _parse(path: Path) -> VehicleProfile:
         default_format=fmt,
         altitude_mode=sw["altitude_mode"],
         terrain_frame=sw["terrain_frame"],
-        actions=tuple(actions),
+        actions=actions,
         endurance_h=endurance_h,
         nav_drift_pct=nums["nav_drift_pct"],
         initial_position_error_m=nums["initial_position_error_m"],
         zone_buffer_m=nums["zone_buffer_m"],
+        descent_speed_m_s=nums["descent_speed_m_s"],
+        ascent_speed_m_s=nums["ascent_speed_m_s"],
+        acceleration_m_s2=nums["acceleration_m_s2"],
+        stops_at_waypoints=sw.get("stops_at_waypoints", _SOFTWARE_OPTIONAL["stops_at_waypoints"]),
+        battery_capacity_wh=battery.get("battery_capacity_wh"),
+        cruise_power_w=battery.get("cruise_power_w"),
+        hotel_power_w=battery.get("hotel_power_w"),
+        payload=payload,
     )
+
+
+def _actions(path, raw_actions, where) -> tuple:
+    """``[[actions]]``-style tables (id, params) as ActionSpecs."""
+    if not isinstance(raw_actions, list):
+        raise _err(path, where, "expected a list of tables with id and params",
+                   f"write [[{where}]] tables with id and params, or {where} = []")
+    actions = []
+    for i, a in enumerate(raw_actions):
+        key = f"{where}[{i}]"
+        if not isinstance(a, dict):
+            raise _err(path, key, "expected a table", "write [[actions]] with id = \"...\" and params = [...]")
+        for k in a:
+            if k not in _ACTION_KEYS:
+                raise _err(path, f"{key}.{k}", "not an action key", "use only id and params")
+        aid = a.get("id")
+        if not isinstance(aid, str) or not aid.strip():
+            raise _err(path, f"{key}.id", "missing or empty action id",
+                       "give the vehicle's real service name, e.g. id = \"/vehicle/service\"")
+        params = a.get("params", [])
+        if not isinstance(params, list) or any(
+            isinstance(p, (dict, list)) or (isinstance(p, str) and not p.strip()) for p in params
+        ):
+            raise _err(path, f"{key}.params", "expected a list of non-empty strings or numbers",
+                       "write params = [\"value\", ...] or params = []")
+        actions.append(ActionSpec(aid.strip(), tuple(_param_text(p) for p in params)))
+    return tuple(actions)
+
+
+def _payload(path, raw, fmt, nums) -> PayloadSpec:
+    """The ``[payload]`` table (see :class:`PayloadSpec` and the README's vehicle keys)."""
+    if not isinstance(raw, dict):
+        raise _err(path, "payload", "expected a [payload] table",
+                   "write [payload] with the camera's fov_along_deg, fov_across_deg, ...")
+    for key in raw:
+        if key not in _PAYLOAD_KEYS:
+            raise _err(path, f"payload.{key}", "not a [payload] key",
+                       f"remove it (known: {', '.join(sorted(_PAYLOAD_KEYS))})")
+    for key in ("fov_along_deg", "fov_across_deg", "overlap_pct", "max_altitude_m"):
+        if key not in raw:
+            raise _err(path, f"payload.{key}", "missing", f"add '{key}' under [payload]")
+    rate_keys = [k for k in ("image_rate_hz", "trigger_distance_m") if k in raw]
+    if len(rate_keys) != 1:
+        raise _err(path, "payload.image_rate_hz",
+                   "both image_rate_hz and trigger_distance_m given" if rate_keys else
+                   "missing (no image rate or trigger distance)",
+                   "give the camera's image_rate_hz or a fixed trigger_distance_m, one of them")
+    v = {k: _number(path, raw, k, spec) for k, spec in _PAYLOAD_NUMBERS.items() if k in raw}
+    for key in ("fov_along_deg", "fov_across_deg"):
+        if v[key] >= 180.0:
+            raise _err(path, f"payload.{key}", f"impossible field of view {v[key]:g} deg",
+                       "a downward camera's field of view is below 180 deg")
+    if v["overlap_pct"] >= 100.0:
+        raise _err(path, "payload.overlap_pct", f"impossible overlap {v['overlap_pct']:g} %",
+                   "the overlap between consecutive images must be below 100 %")
+    if v["max_altitude_m"] < nums["survey_altitude_m"]:
+        raise _err(path, "payload.max_altitude_m",
+                   f"{v['max_altitude_m']:g} m is below survey_altitude_m "
+                   f"({nums['survey_altitude_m']:g} m)",
+                   "the survey altitude must be one where the images are usable")
+    spec = PayloadSpec(
+        fov_along_deg=v["fov_along_deg"], fov_across_deg=v["fov_across_deg"],
+        overlap_pct=v["overlap_pct"], max_altitude_m=v["max_altitude_m"],
+        power_w=v.get("power_w", 0.0), image_rate_hz=v.get("image_rate_hz"),
+        trigger_distance_m=v.get("trigger_distance_m"))
+    # the spacing the overlap needs at the survey altitude, against what the camera can do
+    along = 2.0 * nums["survey_altitude_m"] * math.tan(math.radians(spec.fov_along_deg) / 2.0)
+    need = along * (1.0 - spec.overlap_pct / 100.0)
+    if spec.image_rate_hz is not None:
+        fastest = nums["cruise_speed_m_s"] / spec.image_rate_hz
+        if fastest > need + 1e-9:
+            raise _err(path, "payload.image_rate_hz",
+                       f"at {nums['cruise_speed_m_s']:g} m/s, {spec.image_rate_hz:g} images/s are "
+                       f"{fastest:.2f} m apart, more than the {need:.2f} m the {spec.overlap_pct:g} % "
+                       f"overlap needs at the survey altitude",
+                       "lower the cruise speed or the overlap, or raise the survey altitude")
+    elif spec.trigger_distance_m > need + 1e-9:
+        raise _err(path, "payload.trigger_distance_m",
+                   f"images {spec.trigger_distance_m:g} m apart overlap less than "
+                   f"{spec.overlap_pct:g} % at the survey altitude (at most {need:.2f} m)",
+                   f"give at most {need:.2f} m, or lower the overlap")
+    # how the vehicle software switches it: only what that software runs
+    cmd = raw.get("mavlink_command")
+    mav = fmt in ("mavlink", "qgc-plan")
+    cola2 = fmt in ("cola2", "cola2-v1")
+    if cmd is not None:
+        if not mav:
+            raise _err(path, "payload.mavlink_command", f"a MAVLink command for a {fmt} vehicle",
+                       "remove it (COLA2 vehicles switch the payload with start_actions / "
+                       "stop_actions)")
+        if not isinstance(cmd, str) or cmd.strip().upper().removeprefix("MAV_CMD_") \
+                not in MAVLINK_CAMERA_COMMANDS:
+            raise _err(path, "payload.mavlink_command", f"{cmd!r} is not a camera command the "
+                       "vehicle runs in a mission",
+                       f"use one of: {', '.join(MAVLINK_CAMERA_COMMANDS)}")
+        spec = _replace(spec, mavlink_command=cmd.strip().upper().removeprefix("MAV_CMD_"))
+    elif mav:
+        raise _err(path, "payload.mavlink_command", "missing",
+                   'add mavlink_command = "DO_SET_CAM_TRIGG_DIST" (ArduSub runs it in AUTO)')
+    for key in ("start_actions", "stop_actions"):
+        if key in raw and not cola2:
+            raise _err(path, f"payload.{key}", f"COLA2 actions for a {fmt} vehicle",
+                       "remove it" + (" (MAVLink vehicles use mavlink_command)" if mav else ""))
+        if cola2:
+            acts = _actions(path, raw.get(key, []), f"payload.{key}")
+            if not acts:
+                raise _err(path, f"payload.{key}", "missing or empty",
+                           f"give the vehicle's real service names, e.g. {key} = "
+                           f'[{{ id = "/vehicle/service" }}]: COLA2 rejects a mission whose '
+                           "action services do not exist")
+            spec = _replace(spec, **{key: acts})
+    return spec
 
 
 def _param_text(p) -> str:

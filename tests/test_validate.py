@@ -44,6 +44,7 @@ def mission(points, vehicle, bathy=None):
     for r in recs:
         r.setdefault("speed_m_s", vehicle.cruise_speed_m_s)
         r.setdefault("tolerance_m", vehicle.waypoint_tolerance_m)
+        r.setdefault("imaging", r["kind"] == "survey")  # the payload on over the survey legs
     return Mission.from_lonlat(recs, crs=CRS, vehicle=vehicle.name)
 
 
@@ -161,14 +162,33 @@ def test_900_m_cola2_leg(sparus):
     assert "leg_too_long" not in rules(validate(ok, b, sparus))
 
 
-def test_endurance(sparus):
+def test_energy_reserve(sparus):
     b = site(flat(30.0))
-    short = dataclasses.replace(sparus, endurance_m=1500.0, reserve_fraction=0.2)
     m = mission([(100, 200, "depth", 27.0), (700, 200, "depth", 27.0), (1300, 200, "depth", 27.0)],
-                short)
-    f = first(validate(m, b, short), "endurance")
-    assert f.limit == pytest.approx(1200.0) and f.measured > 1200
-    assert "endurance" not in rules(validate(m, b, sparus))
+                sparus)
+    rep = validate(m, b, sparus)
+    t = rep.totals
+    # the energy is the draws over the duration plus the payload's while imaging (1200 m at 1 m/s)
+    assert t["imaging_s"] == pytest.approx(1200.0, abs=0.5)
+    want = ((130.0 + 45.0) * t["duration_s"] + 20.0 * t["imaging_s"]) / 3600.0
+    assert t["energy_wh"] == pytest.approx(want)
+    assert t["margin_wh"] == pytest.approx(0.8 * 1400.0 - want)
+    assert "energy_reserve" not in rules(rep)
+    # a battery whose usable 80 % is 1 Wh short of that dive
+    small = dataclasses.replace(sparus, battery_capacity_wh=(want - 1.0) / 0.8)
+    f = first(validate(m, b, small), "energy_reserve")
+    assert f.severity == "error" and f.limit == pytest.approx(80.0)
+    assert f.measured == pytest.approx(100.0 * want / small.battery_capacity_wh) and f.measured > 80
+    # and 1 Wh to spare: clean
+    spare = dataclasses.replace(sparus, battery_capacity_wh=(want + 1.0) / 0.8)
+    assert "energy_reserve" not in rules(validate(m, b, spare))
+    # a profile with an endurance instead of a battery: checked in time at cruise speed
+    timed = dataclasses.replace(sparus, battery_capacity_wh=None, cruise_power_w=None,
+                                hotel_power_w=None, endurance_m=t["duration_s"] / 0.8 - 1.0)
+    f = first(validate(m, b, timed), "energy_reserve")
+    assert f.measured > 80.0 and validate(m, b, timed).totals["energy_wh"] is None
+    timed_ok = dataclasses.replace(timed, endurance_m=t["duration_s"] / 0.8 + 1.0)
+    assert "energy_reserve" not in rules(validate(m, b, timed_ok))
 
 
 def test_depth_beyond_rating_and_too_shallow(sparus):

@@ -36,6 +36,9 @@ max_leg_length_m = 500.0
 nav_drift_pct = 1.0
 initial_position_error_m = 5.0
 zone_buffer_m = 10.0
+descent_speed_m_s = 0.4
+ascent_speed_m_s = 0.5
+acceleration_m_s2 = 0.3
 default_format = "cola2"
 
 [software]

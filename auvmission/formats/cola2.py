@@ -9,15 +9,17 @@ Writing (``../shared/FORMATS.md``):
   does not use is written as ``0.0`` (depth) or the vehicle's survey altitude (altitude) and is
   ignored by the vehicle. ``no_altitude_goes_up`` is ``true``. Booleans are lowercase.
 - v1: maneuvers ``waypoint`` / ``section`` with nested positions, ``altitude_mode`` capitalised.
-- No comments anywhere; coordinates with 9 decimals; actions (after each survey leg) only from
-  the vehicle profile; a leg longer than ``max_distance_to_waypoint`` (750 m v2, 300 m v1) is
+- No comments anywhere; coordinates with 9 decimals; actions only from the vehicle profile: its
+  ``actions`` after each survey leg, and its payload's ``start_actions`` after the step that
+  reaches the start of a run of imaged legs and ``stop_actions`` after the step that ends it; a leg longer than ``max_distance_to_waypoint`` (750 m v2, 300 m v1) is
   refused, because the vehicle would refuse it.
 
 Reading accepts files of either version written by hand or by IQUAview. A start at the surface
 above the first step's position is added (the vehicle starts there). A section whose initial
 point is not the previous waypoint gets a waypoint at its initial point. ``park`` steps are read
 as transit waypoints (their hold time is not part of a Mission). ``heave_mode`` 2 ("both") is read
-as altitude mode. Errors name the element and its line.
+as altitude mode. The actions of each step are kept on its waypoint (``(id, params)``). Errors
+name the element and its line.
 """
 
 from __future__ import annotations
@@ -71,6 +73,7 @@ def write_text(mission: Mission, vehicle=None, version: int = 2,
     if version == 2:
         _sub(root, "version", "2.0")
     actions = tuple(getattr(vehicle, "actions", ()) or ()) if vehicle is not None else ()
+    switch = _payload_switching(mission, vehicle)
     for i in range(first, len(wps)):
         w = wps[i]
         prev = wps[i - 1] if i > 0 else None
@@ -91,8 +94,9 @@ def write_text(mission: Mission, vehicle=None, version: int = 2,
             _maneuver_v2(step, w, prev if section else None, vehicle)
         else:
             _maneuver_v1(step, w, prev if section else None)
-        if section and actions:
-            _actions(step, actions, i)
+        step_actions = (actions if section else ()) + switch.get(i, ())
+        if step_actions:
+            _actions(step, step_actions, i)
     body = etree.tostring(root, pretty_print=True, encoding="unicode")
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + body
 
@@ -146,6 +150,24 @@ def _maneuver_v1(step, w, prev):
     _sub(tol, "x", fnum(w.tolerance_m))
     _sub(tol, "y", fnum(w.tolerance_m))
     _sub(tol, "z", fnum(min(w.tolerance_m, 1.0)))
+
+
+def _payload_switching(mission, vehicle) -> dict:
+    """``{waypoint: actions}``: the payload's start actions on arrival at the start of each run
+    of imaged legs, its stop actions on arrival at the end of each run."""
+    payload = getattr(vehicle, "payload", None) if vehicle is not None else None
+    if payload is None or not (payload.start_actions and payload.stop_actions):
+        return {}
+    from ..payload import leg_imaging
+
+    img = list(leg_imaging(mission, vehicle)) + [False]
+    out = {}
+    for i in range(len(mission.waypoints)):
+        if img[i + 1] and not img[i]:
+            out[i] = tuple(payload.start_actions)
+        elif img[i] and not img[i + 1]:
+            out[i] = tuple(payload.stop_actions)
+    return out
 
 
 def _actions(step, actions, i):
@@ -204,6 +226,8 @@ def _boolean(el, tag, version, source, label) -> bool:
 
 
 def _read_actions(step, source, label):
+    """The step's actions as ``(id, params)``, checked against COLA2's schema."""
+    found = []
     for al in (c for c in step if isinstance(c.tag, str) and c.tag == "actions_list"):
         for act in (c for c in al if isinstance(c.tag, str)):
             if act.tag != "action":
@@ -213,10 +237,14 @@ def _read_actions(step, source, label):
                 raise fail(source, _where(act, f"{label} <action>"), "<action_id> must be its first child")
             if not (kids[0].text or "").strip():
                 raise fail(source, _where(kids[0], f"{label} <action_id>"), "empty action id")
+            values = []
             for params in (c for c in kids if c.tag == "parameters"):
                 for p in (c for c in params if isinstance(c.tag, str)):
                     if not (p.text or "").strip():
                         raise fail(source, _where(p, f"{label} <{p.tag}>"), "empty action parameter")
+                    values.append(p.text.strip())
+            found.append((kids[0].text.strip(), tuple(values)))
+    return tuple(found)
 
 
 def _mode_of(heave, depth, altitude, source, where):
@@ -337,7 +365,7 @@ def read_text(text: str, source: str = "mission.xml", expect_version: int | None
             final, initial = _read_v2_step(man, mtype, source, label, notes)
         else:
             final, initial = _read_v1_step(man, mtype, source, label)
-        _read_actions(step, source, f"mission_step {n}")
+        step_actions = _read_actions(step, source, f"mission_step {n}")
         where = _where(man, label)
         for p in (final, initial):
             if p is not None:
@@ -363,7 +391,8 @@ def read_text(text: str, source: str = "mission.xml", expect_version: int | None
         mode, dep, alt = _mode_of(final["heave"], final["depth"], final["alt"], source, where)
         records.append(dict(lat=final["lat"], lon=final["lon"], mode=mode, depth_m=dep,
                             altitude_m=alt, speed_m_s=final["speed"], tolerance_m=tol,
-                            kind="survey" if mtype == "section" else "transit"))
+                            kind="survey" if mtype == "section" else "transit",
+                            actions=step_actions))
     if len(records) > 1 and records[-1]["mode"] == "surface" and records[-1]["kind"] == "transit":
         records[-1]["kind"] = "end"
     fmt = "cola2" if version == 2 else "cola2-v1"

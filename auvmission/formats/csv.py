@@ -3,7 +3,9 @@
 Columns: ``seq, kind, mode, lat, lon`` (``crs="latlon"``, the default, WGS 84 degrees with 9
 decimals) or ``seq, kind, mode, easting_m, northing_m`` (``crs="utm"``: the mission's UTM zone, or
 the zone of its first waypoint; or ``crs="EPSG:n"``), then ``crs, depth_m, altitude_m, speed_m_s,
-tolerance_m, along_track_m, eta_s``. The value a mode does not use is left empty.
+tolerance_m, along_track_m, eta_s, imaged`` (``true`` where the imaging payload is on over the
+leg that ends at the row, ``false`` where it is off, empty where not known). The value a mode does
+not use is left empty.
 
 The reader takes any column order and ignores unknown columns. It needs a position (lat/lon, or
 easting/northing with a ``crs`` column) and, for each row, a mode or a depth/altitude to infer it
@@ -22,7 +24,10 @@ from ..geo import crs_to_string, parse_crs, transform_xy, utm_crs_for_lonlat, WG
 from ..mission import MODES, KINDS, Mission
 from ._common import Format, M_DECIMALS, assign_kinds, check_lat_lon, fail, fdeg, fnum, stem
 
-TAIL = ("crs", "depth_m", "altitude_m", "speed_m_s", "tolerance_m", "along_track_m", "eta_s")
+TAIL = ("crs", "depth_m", "altitude_m", "speed_m_s", "tolerance_m", "along_track_m", "eta_s",
+        "imaged")
+#: Values of the ``imaged`` column (empty: not known).
+_BOOL = {"true": True, "1": True, "yes": True, "false": False, "0": False, "no": False}
 ALIASES = {
     "lat": ("lat", "latitude", "lat_deg"),
     "lon": ("lon", "lng", "long", "longitude", "lon_deg"),
@@ -76,7 +81,7 @@ def write_text(mission: Mission, vehicle=None, crs="latlon") -> str:
     for i, (w, (a, b)) in enumerate(zip(mission.waypoints, cols)):
         wr.writerow((i, w.kind, w.mode, a, b, crs_text, fnum(w.depth_m), fnum(w.altitude_m),
                      fnum(w.speed_m_s), fnum(w.tolerance_m), fnum(w.along_track_m),
-                     fnum(w.eta_s)))
+                     fnum(w.eta_s), "" if w.imaging is None else str(bool(w.imaging)).lower()))
     return buf.getvalue()
 
 
@@ -123,6 +128,7 @@ def read_text(text: str, source: str = "mission.csv") -> Mission:
     imode, ikind = header.get("mode"), header.get("kind")
     idep, ialt = _col(header, "depth"), _col(header, "altitude")
     ispd, itol = _col(header, "speed"), _col(header, "tolerance")
+    iimg = header.get("imaged")
     if len(numbered) < 2:
         raise fail(source, "", "no waypoint rows after the header", "the file may be truncated")
     width = len(hrow)
@@ -171,10 +177,14 @@ def read_text(text: str, source: str = "mission.csv") -> Mission:
             raise fail(source, where, f"kind {kind!r} is not one of {', '.join(KINDS)}")
         spd = _num(r, ispd, source, where, "speed_m_s")
         tol = _num(r, itol, source, where, "tolerance_m")
+        img_text = r[iimg].strip().lower() if iimg is not None else ""
+        if img_text and img_text not in _BOOL:
+            raise fail(source, where, f"imaged {r[iimg].strip()!r} is not true or false")
         records.append(dict(lat=lat, lon=lon, mode=mode, depth_m=dep if mode == "depth" else None,
                             altitude_m=alt if mode == "altitude" else None,
                             speed_m_s=math.nan if spd is None else spd,
-                            tolerance_m=math.nan if tol is None else tol, kind=kind))
+                            tolerance_m=math.nan if tol is None else tol, kind=kind,
+                            imaging=_BOOL.get(img_text)))
     if any(r["kind"] is None for r in records):
         assign_kinds(records)
     crs = file_crs if not file_crs.is_geographic else None

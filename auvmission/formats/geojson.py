@@ -3,7 +3,8 @@
 A FeatureCollection: first the mission as a LineString (properties ``feature: "mission"``,
 ``name, vehicle, crs, n_waypoints, length_m, duration_s``), then one Point per waypoint
 (``feature: "waypoint"``, ``seq, kind, mode, depth_m, altitude_m, speed_m_s, tolerance_m,
-along_track_m, eta_s, x, y``). Coordinates have 9 decimals; unknown numbers are ``null``.
+along_track_m, eta_s, x, y, imaged``; ``imaged``: whether the imaging payload is on over the leg
+that ends at the waypoint, ``null`` when not known). Coordinates have 9 decimals; unknown numbers are ``null``.
 
 The reader needs the waypoint Points (a bare LineString has no depths); it takes them in ``seq``
 order, uses the mission's ``crs`` property for x/y when present (else the local UTM zone), and
@@ -51,6 +52,7 @@ def to_geojson(mission: Mission) -> dict:
                 "speed_m_s": _n(w.speed_m_s), "tolerance_m": _n(w.tolerance_m),
                 "along_track_m": _n(w.along_track_m), "eta_s": _n(w.eta_s),
                 "x": _n(w.x, 4), "y": _n(w.y, 4),
+                "imaged": None if w.imaging is None else bool(w.imaging),
             },
         })
     return {"type": "FeatureCollection", "features": feats}
@@ -123,9 +125,12 @@ def read_text(text: str, source: str = "mission.geojson") -> Mission:
             raise fail(source, f"{where}.properties.altitude_m", f"{alt:g} is not above the seabed")
         spd = _num(props, "speed_m_s", source, where)
         tol = _num(props, "tolerance_m", source, where)
+        imaged = props.get("imaged")
+        if imaged is not None and not isinstance(imaged, bool):
+            raise fail(source, f"{where}.properties.imaged", f"{imaged!r} is not true, false or null")
         records.append(dict(lat=lat, lon=lon, mode=mode, depth_m=dep, altitude_m=alt, kind=kind,
                             speed_m_s=math.nan if spd is None else spd,
-                            tolerance_m=math.nan if tol is None else tol))
+                            tolerance_m=math.nan if tol is None else tol, imaging=imaged))
     crs = None
     if meta.get("crs"):
         try:

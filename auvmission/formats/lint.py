@@ -29,6 +29,12 @@ ARDUSUB_REJECTS = {
     M.MAV_CMD_CONDITION_DELAY: "CONDITION_DELAY",
     M.MAV_CMD_CONDITION_DISTANCE: "CONDITION_DISTANCE",
 }
+#: Camera commands ArduSub 4.1 runs in AUTO in frame 3 (FORMATS.md); older firmware may skip
+#: them, so they are accepted only for a vehicle whose payload names its command.
+ARDUSUB_CAMERA = {
+    M.MAV_CMD_DO_SET_CAM_TRIGG_DIST: "DO_SET_CAM_TRIGG_DIST",
+    M.MAV_CMD_DO_DIGICAM_CONTROL: "DO_DIGICAM_CONTROL",
+}
 NAV_WITH_POSITION = {
     M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LOITER_UNLIM, M.MAV_CMD_NAV_LOITER_TURNS,
     M.MAV_CMD_NAV_LOITER_TIME,
@@ -74,6 +80,15 @@ def _mavlink_item_rules(seq, frame, command, params, z, vehicle, where):
                             "ArduSub (BAD NAV AltFrame); remove it (surface with NAV_LAND)", seq))
     elif command == M.MAV_CMD_NAV_TAKEOFF:
         out.append(_finding(f"{where}: NAV_TAKEOFF is silently skipped by ArduSub; remove it", seq))
+    elif command in ARDUSUB_CAMERA:
+        payload = getattr(vehicle, "payload", None) if vehicle is not None else None
+        name = ARDUSUB_CAMERA[command]
+        if vehicle is not None and (payload is None or payload.mavlink_command != name):
+            out.append(_finding(f"{where}: {name} ({command}) but {vehicle.name}'s profile does not "
+                                "say its firmware runs it ([payload] mavlink_command)", seq))
+        if frame != FRAME_REL:
+            out.append(_finding(f"{where}: {name} in frame {frame}; ArduSub skips it unless it is "
+                                "in frame 3", seq))
     elif command not in ARDUSUB_OK:
         out.append(_finding(f"{where}: command {command} is not one ArduSub runs in AUTO", seq))
     if command == M.MAV_CMD_DO_CHANGE_SPEED and not (params[0] == 1 and params[2] == -1):

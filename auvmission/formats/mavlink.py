@@ -8,6 +8,10 @@ Items (``../shared/FORMATS.md``), all built from pymavlink's enums:
 - depth legs: ``MAV_CMD_NAV_WAYPOINT`` in ``MAV_FRAME_GLOBAL_RELATIVE_ALT`` with z = -depth;
   altitude legs: frame ``MAV_FRAME_GLOBAL_TERRAIN_ALT`` with z = +altitude, only for a vehicle
   whose profile has ``terrain_frame``; param2 is the acceptance radius (the waypoint tolerance).
+- the imaging payload (a vehicle whose ``[payload]`` names ``DO_SET_CAM_TRIGG_DIST``):
+  ``MAV_CMD_DO_SET_CAM_TRIGG_DIST`` in frame 3 after the waypoint where a run of imaged legs
+  starts (param1 the trigger spacing, param3 1: an image at once) and with distance 0 after the
+  one where it ends.
 - surfacing (the end, or any surface waypoint): ``MAV_CMD_NAV_LAND``. No z = 0 waypoint, no
   command ArduSub rejects (RTL, CONDITION_*), no ``_INT`` frames.
 - coordinates with 9 decimals, other numbers with 6.
@@ -16,7 +20,9 @@ Readers accept QGroundControl, MAVProxy and pymavlink files (6 decimals, ``#`` c
 that pymavlink writes; QGroundControl's frame 2 on DO_ commands). The home is the start; ``NAV_LOITER_*`` are read as waypoints (their hold
 is not part of a Mission), ``NAV_TAKEOFF``, ``NAV_DELAY`` and ``DO_SET_SERVO`` are skipped; a
 commanded speed applies from that item on (NaN before the first). Kinds are not stored: the first
-waypoint is the transit (the descent), the rest survey legs, a final ``NAV_LAND`` the end. Errors
+waypoint is the transit (the descent), the rest survey legs, a final ``NAV_LAND`` the end; in a
+file with camera commands the legs flown before the camera first starts and after it last stops
+are transits, and each leg is imaged where the trigger distance in force is above 0. Errors
 name the line (``.waypoints``) or the item (``.plan``).
 """
 
@@ -35,6 +41,7 @@ ML = mavutil.mavlink
 CMD_WAYPOINT = ML.MAV_CMD_NAV_WAYPOINT
 CMD_LAND = ML.MAV_CMD_NAV_LAND
 CMD_SPEED = ML.MAV_CMD_DO_CHANGE_SPEED
+CMD_CAM_TRIGG_DIST = ML.MAV_CMD_DO_SET_CAM_TRIGG_DIST
 CMD_LOITERS = (ML.MAV_CMD_NAV_LOITER_UNLIM, ML.MAV_CMD_NAV_LOITER_TURNS, ML.MAV_CMD_NAV_LOITER_TIME)
 CMD_SKIPPED = (ML.MAV_CMD_NAV_TAKEOFF, ML.MAV_CMD_NAV_DELAY, ML.MAV_CMD_DO_SET_SERVO)
 CMD_REJECTED = (ML.MAV_CMD_NAV_RETURN_TO_LAUNCH, ML.MAV_CMD_CONDITION_YAW,
@@ -73,6 +80,7 @@ def mission_items(mission: Mission, vehicle=None):
     home = (wps[0].lat, wps[0].lon, 0.0)
     items = []
     speed = None
+    camera = _camera_items(mission, vehicle)
     for i in range(first, len(wps)):
         w = wps[i]
         if w.speed_m_s is None or not math.isfinite(w.speed_m_s) or w.speed_m_s <= 0:
@@ -98,7 +106,28 @@ def mission_items(mission: Mission, vehicle=None):
                     f"waypoint {i}: depth {w.depth_m} m is not below the surface; ArduSub reads "
                     "z = 0 as 'keep depth' or 'surface': surface explicitly instead")
             items.append((FRAME_RELATIVE, CMD_WAYPOINT, [0.0, tol, 0.0, 0.0, w.lat, w.lon, -float(w.depth_m)]))
+        items.extend(camera.get(i, ()))
     return home, items
+
+
+def _camera_items(mission: Mission, vehicle) -> dict:
+    """``{waypoint: items}``: DO_SET_CAM_TRIGG_DIST at the trigger spacing (param3 1: one image
+    at once) after the waypoint that starts a run of imaged legs, distance 0 after the one that
+    ends it; only for a vehicle whose payload names that command."""
+    payload = getattr(vehicle, "payload", None) if vehicle is not None else None
+    if payload is None or payload.mavlink_command != "DO_SET_CAM_TRIGG_DIST":
+        return {}
+    from ..payload import leg_imaging, trigger_spacing_m
+
+    img = list(leg_imaging(mission, vehicle)) + [False]
+    d = trigger_spacing_m(payload, vehicle)
+    out = {}
+    for i in range(len(mission.waypoints)):
+        if img[i + 1] and not img[i]:
+            out[i] = [(FRAME_RELATIVE, CMD_CAM_TRIGG_DIST, [d, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0])]
+        elif img[i] and not img[i + 1]:
+            out[i] = [(FRAME_RELATIVE, CMD_CAM_TRIGG_DIST, [0.0] * 7)]
+    return out
 
 
 def _line(seq, current, frame, command, params):
@@ -152,6 +181,7 @@ def _mission_from_items(home, items, source, fmt, notes):
     records = []
     speed = math.nan
     tol = math.nan
+    switches = []  # (index of the first record it applies to, trigger distance > 0)
     # Items the vehicle would refuse are read leniently (noted and skipped, or read as ArduSub
     # newer firmware would) so the file can still be replayed; the validator's format rules
     # (formats.lint) report each of them as an error at its line.
@@ -169,6 +199,9 @@ def _mission_from_items(home, items, source, fmt, notes):
                 notes.append(f"{where}: frame {frame} ({_frame_name(frame)}) is not one ArduSub "
                              "takes; item skipped")
                 continue
+        if cmd == CMD_CAM_TRIGG_DIST:
+            switches.append((len(records), p[0] > 0))
+            continue
         if cmd == CMD_SPEED:
             if p[0] != 1 or p[2] != -1 or not p[1] > 0:
                 notes.append(f"{where}: DO_CHANGE_SPEED not in the form ArduSub accepts; skipped")
@@ -225,6 +258,19 @@ def _mission_from_items(home, items, source, fmt, notes):
         else:
             r["kind"] = "transit" if first else "survey"
             first = False
+    if switches:
+        # the camera: on from the record after the command that starts it; legs before the
+        # first start and after the last stop are the transits to and from the survey
+        for i, r in enumerate(records):
+            on = [state for at, state in switches if at <= i]
+            r["imaging"] = bool(on and on[-1])
+        ons = [at for at, state in switches if state]
+        offs = [at for at, state in switches if not state]
+        first_on = ons[0] if ons else len(records)
+        last_off = offs[-1] if offs and (not ons or offs[-1] > ons[-1]) else len(records)
+        for i, r in enumerate(records):
+            if r["kind"] == "survey" and (i < first_on or i >= last_off):
+                r["kind"] = "transit"
     return Mission.from_lonlat([start] + records, name=stem(source), source_format=fmt, notes=notes)
 
 

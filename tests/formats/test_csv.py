@@ -21,7 +21,7 @@ def test_latlon_default_has_header_and_crs_on_every_row():
     text = mcsv.write_text(m)
     rows = _table(text)
     assert len(rows) == len(m.waypoints)
-    assert set(COLUMNS) | {"lat", "lon", "seq", "kind", "tolerance_m"} == set(rows[0])
+    assert set(COLUMNS) | {"lat", "lon", "seq", "kind", "tolerance_m", "imaged"} == set(rows[0])
     assert all(r["crs"] == "EPSG:4326" for r in rows)
     for r, w in zip(rows, m.waypoints):
         assert len(r["lat"].split(".")[1]) == 9

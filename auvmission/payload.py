@@ -1,0 +1,162 @@
+"""The imaging payload: camera footprint, trigger spacing, which legs are imaged, and what a dive
+images (numbers of images, imaged length, imaged seafloor area).
+
+A downward camera with fields of view ``a`` (along track) and ``c`` (across track) at an altitude
+``h`` above a flat seabed images a rectangle of ``2 h tan(a / 2)`` by ``2 h tan(c / 2)``. For
+consecutive images to overlap by ``p`` along track at the survey altitude, they are taken at most
+``footprint_along * (1 - p)`` apart: the trigger spacing (a fixed ``trigger_distance_m`` of the
+profile is used as it is; the profile loader refuses one the overlap does not allow, and a camera
+whose image rate cannot keep up at cruise speed). Flying lower than the altitude at which that
+spacing still gives the overlap leaves gaps between images; flying higher than the payload's
+``max_altitude_m`` gives images that are too dark to use: between the two the footprint is valid.
+
+Which legs are imaged: survey legs are, transits (and the dive and the surfacing) are not. A
+mission records it per waypoint (``MissionWaypoint.imaging``, the leg that ends at it) where the
+format carries it (plans turned into missions, CSV, GeoJSON, MAVLink camera commands read back);
+for COLA2 files the payload's start and stop actions, run after a step, are read back from the
+actions of each waypoint with the vehicle's profile (:func:`leg_imaging`).
+
+Images along one run of consecutive imaged legs: one at its start (MAVLink ``param3 = 1``,
+trigger now) and one every trigger spacing after it; the imaged seafloor area is the union of the
+footprints of those images (shapely), so crossings are not counted twice.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: Rounding slack (m) when counting images along a run.
+_EPS_M = 1e-6
+
+
+def footprint_m(payload, altitude_m: float) -> tuple[float, float]:
+    """(along, across) size of one image on a flat seabed at ``altitude_m`` (m)."""
+    h = float(altitude_m)
+    return (2.0 * h * math.tan(math.radians(payload.fov_along_deg) / 2.0),
+            2.0 * h * math.tan(math.radians(payload.fov_across_deg) / 2.0))
+
+
+def trigger_spacing_m(payload, vehicle) -> float:
+    """Distance between consecutive images (m): the profile's fixed trigger distance, else the
+    widest spacing that keeps the overlap at the survey altitude."""
+    if payload.trigger_distance_m is not None:
+        return float(payload.trigger_distance_m)
+    along, _ = footprint_m(payload, vehicle.survey_altitude_m)
+    return along * (1.0 - payload.overlap_pct / 100.0)
+
+
+def min_valid_altitude_m(payload, vehicle) -> float:
+    """The lowest altitude at which the trigger spacing still gives the required overlap."""
+    k = 2.0 * math.tan(math.radians(payload.fov_along_deg) / 2.0) * (1.0 - payload.overlap_pct / 100.0)
+    return trigger_spacing_m(payload, vehicle) / k
+
+
+def leg_imaging(mission, vehicle) -> np.ndarray:
+    """Whether the payload is on over the leg that ends at each waypoint (index 0: False).
+
+    The mission's own ``imaging`` flags where it has them; else the payload's start and stop
+    actions among the waypoints' actions (run on arrival, COLA2); else off everywhere.
+    """
+    wps = mission.waypoints
+    flags = [w.imaging for w in wps]
+    if any(f is not None for f in flags):
+        out = np.array([bool(f) for f in flags])
+        out[0] = False
+        return out
+    payload = getattr(vehicle, "payload", None)
+    out = np.zeros(len(wps), dtype=bool)
+    if payload is None or not (payload.start_actions or payload.stop_actions):
+        return out
+    start = {a.id for a in payload.start_actions}
+    stop = {a.id for a in payload.stop_actions}
+    on = False
+    for k, w in enumerate(wps):
+        out[k] = on and k > 0
+        ids = {a[0] for a in (w.actions or ())}
+        if ids & stop:
+            on = False
+        if ids & start:
+            on = True
+    return out
+
+
+def imaging_summary(xy, imaged, payload, vehicle, altitude_m: float | None = None) -> dict:
+    """Images, imaged length and imaged seafloor area of a track.
+
+    ``xy``: (n, 2) waypoints in metres; ``imaged``: n - 1 flags, one per leg. The footprint is
+    taken at ``altitude_m`` (default: the survey altitude).
+    """
+    import shapely
+
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    imaged = np.asarray(imaged, dtype=bool).reshape(-1)
+    h = float(vehicle.survey_altitude_m if altitude_m is None else altitude_m)
+    along, across = footprint_m(payload, h)
+    spacing = trigger_spacing_m(payload, vehicle)
+    seg = np.diff(xy, axis=0)
+    length = np.hypot(seg[:, 0], seg[:, 1]) if len(xy) > 1 else np.zeros(0)
+    moving = imaged & (length > 0)
+    centres, headings = [], []
+    n_runs = 0
+    k = 0
+    n = len(length)
+    while k < n:
+        if not moving[k]:
+            k += 1
+            continue
+        j = k
+        while j + 1 < n and (moving[j + 1] or (imaged[j + 1] and length[j + 1] == 0)):
+            j += 1
+        n_runs += 1
+        run = np.arange(k, j + 1)
+        run = run[length[run] > 0]
+        cum = np.concatenate([[0.0], np.cumsum(length[run])])
+        at = np.arange(0.0, cum[-1] + _EPS_M, spacing)
+        leg = np.clip(np.searchsorted(cum, at, side="right") - 1, 0, len(run) - 1)
+        f = (at - cum[leg]) / length[run][leg]
+        p0 = xy[run][leg]
+        d = seg[run][leg]
+        centres.append(p0 + d * f[:, None])
+        headings.append(np.arctan2(d[:, 1], d[:, 0]))
+        k = j + 1
+    out = {
+        "footprint_along_m": along,
+        "footprint_across_m": across,
+        "trigger_spacing_m": spacing,
+        "imaged_runs": n_runs,
+        "imaged_length_m": float(length[moving].sum()),
+        "images": 0,
+        "imaged_area_m2": 0.0,
+    }
+    if not centres:
+        return out
+    c = np.concatenate(centres)
+    th = np.concatenate(headings)
+    u = np.column_stack([np.cos(th), np.sin(th)])  # along track
+    v = np.column_stack([-u[:, 1], u[:, 0]])  # across track
+    corners = np.stack([c + sa * along / 2 * u + sc * across / 2 * v
+                        for sa, sc in ((-1, -1), (1, -1), (1, 1), (-1, 1))], axis=1)
+    polys = shapely.polygons(corners)
+    out["images"] = int(len(c))
+    out["imaged_area_m2"] = float(shapely.union_all(polys).area)
+    return out
+
+
+def plan_imaging(plan, vehicle) -> dict | None:
+    """What a plan images with ``vehicle``'s payload (survey legs imaged); None without one."""
+    payload = getattr(vehicle, "payload", None)
+    if payload is None or plan.waypoints is None or len(plan.waypoints) < 2:
+        return None
+    kinds = plan.leg_kinds or ["survey"] * (len(plan.waypoints) - 1)
+    imaged = np.array([k == "survey" for k in kinds])
+    return imaging_summary(plan.waypoints, imaged, payload, vehicle)
+
+
+def describe(summary: dict) -> str:
+    """One line for the CLI summaries."""
+    return (f"{summary['images']} images over {summary['imaged_length_m']:.0f} m, "
+            f"{summary['imaged_area_m2']:.0f} m2 of seafloor (footprint "
+            f"{summary['footprint_along_m']:.2f} x {summary['footprint_across_m']:.2f} m, one "
+            f"every {summary['trigger_spacing_m']:.2f} m)")
