@@ -151,7 +151,9 @@ def plan_imaging(plan, vehicle) -> dict | None:
         return None
     kinds = plan.leg_kinds or ["survey"] * (len(plan.waypoints) - 1)
     imaged = np.array([k == "survey" for k in kinds])
-    return imaging_summary(plan.waypoints, imaged, payload, vehicle)
+    out = imaging_summary(plan.waypoints, imaged, payload, vehicle)
+    out["leg_imaged"] = [bool(v) for v in imaged]
+    return out
 
 
 def describe(summary: dict) -> str:

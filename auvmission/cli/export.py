@@ -136,7 +136,20 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
                    f"{plan.transit_length_m:.0f} m transit (plan)")
     if t.get("max_drift_radius_m"):
         click.echo(f"  drift radius    up to {t['max_drift_radius_m']:.1f} m (checked within it)")
-    click.echo(f"  duration        {t['duration_s'] / 60:.1f} min")
+    click.echo(f"  duration        {t['duration_s'] / 60:.1f} min (track "
+               f"{t['duration_track_s'] / 60:.1f}, climbs {t['duration_climb_s'] / 60:.1f}, dive and "
+               f"surfacing {t['duration_vertical_s'] / 60:.1f}, acceleration "
+               f"{t['duration_acceleration_s'] / 60:.1f}, turns {t['duration_turns_s'] / 60:.1f})")
+    if t.get("energy_wh") is not None:
+        click.echo(f"  energy          {t['energy_wh']:.0f} Wh of {t['battery_wh']:.0f} Wh "
+                   f"({t['energy_used_pct']:.1f} %)")
+    else:
+        click.echo(f"  energy          {t['energy_used_pct']:.1f} % of the endurance")
+    click.echo(f"  reserve margin  {t['margin_pct']:.1f} % of the battery above the "
+               f"{t['reserve_pct']:g} % reserve ({t['margin_s'] / 60:.0f} min)")
+    if "images" in t:
+        click.echo(f"  images          {t['images']} over {t['imaged_length_m']:.0f} m imaged, "
+                   f"{t['imaged_area_m2']:.0f} m2 of seafloor")
     if depths:
         click.echo(f"  depth range     {min(depths):.1f} - {max(depths):.1f} m (commanded)")
     click.echo(f"  max depth       {t['max_depth_m']:.1f} m (replayed)")

@@ -101,6 +101,11 @@ def plan(bathy, vehicle, budget, planner, features, start, start_latlon, launch,
     held = summarise(fits.score(result.path, problem.features, problem.sample_spacing_m))
     survey.metrics["held_out"] = {**held, "n_fits": fits.n_fits, "n_centres": fits.n_centres,
                                   "seeds": fits.seeds_}
+    from ..payload import plan_imaging
+
+    imaging = plan_imaging(survey, problem.vehicle)
+    if imaging is not None:
+        survey.metrics["imaging"] = imaging
     survey.save(output, overwrite=overwrite)
     m = result.metrics
     n = fits.n_fits
@@ -118,6 +123,10 @@ def plan(bathy, vehicle, budget, planner, features, start, start_latlon, launch,
     ]
     if m.get("m_h") is not None:
         rows.append(("M_H", f"{m['m_h']:.2f}  (habitat classes visited)"))
+    if imaging is not None:
+        rows.append(("images", f"{imaging['images']} over {imaging['imaged_length_m']:.0f} m "
+                     f"imaged, {imaging['imaged_area_m2']:.0f} m2 of seafloor (one every "
+                     f"{imaging['trigger_spacing_m']:.2f} m at {problem.vehicle.survey_altitude_m:g} m)"))
     rows += [
         ("waypoints", str(len(result.path))),
         ("time", f"{result.timing.get('wall_s', 0.0):.1f} s"),

@@ -271,6 +271,7 @@ def _mission_from_items(home, items, source, fmt, notes):
         for i, r in enumerate(records):
             if r["kind"] == "survey" and (i < first_on or i >= last_off):
                 r["kind"] = "transit"
+        start["imaging"] = False
     return Mission.from_lonlat([start] + records, name=stem(source), source_format=fmt, notes=notes)
 
 
