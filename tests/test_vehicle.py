@@ -204,3 +204,100 @@ def test_bad_toml_syntax(tmp_path):
     with pytest.raises(VehicleError) as exc:
         load_vehicle(p)
     assert str(p) in str(exc.value) and "line" in str(exc.value)
+
+
+# ---------------------------------------------------------------------- payload, battery, timing
+PAYLOAD = """
+[payload]
+fov_along_deg = 45.0
+fov_across_deg = 60.0
+overlap_pct = 60.0
+image_rate_hz = 2.0
+max_altitude_m = 6.0
+power_w = 20.0
+start_actions = [{ id = "/testauv/camera/enable", params = ["10"] }]
+stop_actions = [{ id = "/testauv/camera/disable" }]
+"""
+BATTERY = "battery_capacity_wh = 600.0\ncruise_power_w = 120.0\nhotel_power_w = 30.0"
+
+
+def with_battery(text):
+    return replace_line(text, "endurance_h", BATTERY)
+
+
+def as_mavlink(text):
+    t = replace_line(text, "default_format", 'default_format = "mavlink"')
+    t = t.replace('start_actions = [{ id = "/testauv/camera/enable", params = ["10"] }]\n', "")
+    return t.replace('stop_actions = [{ id = "/testauv/camera/disable" }]\n',
+                     'mavlink_command = "DO_SET_CAM_TRIGG_DIST"\n')
+
+
+def test_timing_keys_battery_and_payload(tmp_path):
+    v = load_vehicle(write(tmp_path, with_battery(GOOD) + PAYLOAD))
+    assert (v.descent_speed_m_s, v.ascent_speed_m_s, v.acceleration_m_s2) == (0.4, 0.5, 0.3)
+    assert v.stops_at_waypoints is True  # the default when [software] does not say
+    assert v.battery_capacity_wh == 600.0 and v.endurance_h is None
+    assert v.endurance_s == pytest.approx(600.0 / 150.0 * 3600.0)
+    assert v.endurance_m == pytest.approx(4.0 * 3600.0 * 1.5)
+    p = v.payload
+    assert (p.fov_along_deg, p.fov_across_deg, p.overlap_pct, p.image_rate_hz) == (45, 60, 60, 2)
+    assert p.start_actions == (ActionSpec("/testauv/camera/enable", ("10",)),)
+    assert p.stop_actions == (ActionSpec("/testauv/camera/disable", ()),)
+    keys = [r[0] for r in v.describe()]
+    assert {"battery_capacity_wh", "payload.fov_along_deg", "payload.start_actions[0]"} <= set(keys)
+    assert v.to_dict()["payload"]["stop_actions"] == [{"id": "/testauv/camera/disable", "params": []}]
+    m = load_vehicle(write(tmp_path, as_mavlink(GOOD + PAYLOAD), "mav.toml"))
+    assert m.payload.mavlink_command == "DO_SET_CAM_TRIGG_DIST" and m.payload.start_actions == ()
+    s = load_vehicle(write(tmp_path, GOOD.replace("terrain_frame = false",
+                                                  "terrain_frame = false\nstops_at_waypoints = false"),
+                           "s.toml"))
+    assert s.stops_at_waypoints is False and s.payload is None
+
+
+@pytest.mark.parametrize("name", ["sparus2", "bluerov2", "generic"])
+def test_shipped_profiles_have_battery_timing_and_payload(name):
+    v = load_vehicle(name)
+    assert v.battery_capacity_wh > 0 and v.cruise_power_w > 0 and v.hotel_power_w >= 0
+    assert v.descent_speed_m_s > 0 and v.ascent_speed_m_s > 0 and v.acceleration_m_s2 > 0
+    assert v.payload is not None and v.payload.max_altitude_m >= v.survey_altitude_m
+    if v.default_format == "cola2":
+        assert v.payload.start_actions and v.payload.stop_actions
+    if v.default_format == "mavlink":
+        assert v.payload.mavlink_command == "DO_SET_CAM_TRIGG_DIST"
+    # the endurance the shipped profiles had before their battery was given
+    assert v.endurance_s / 3600 == pytest.approx({"sparus2": 8.0, "bluerov2": 2.0,
+                                                  "generic": 10000 / 3600}[name], rel=0.01)
+
+
+PAYLOAD_CASES = {
+    "fov_180": ("payload.fov_along_deg", lambda t: t.replace("fov_along_deg = 45.0", "fov_along_deg = 180")),
+    "overlap_100": ("payload.overlap_pct", lambda t: t.replace("overlap_pct = 60.0", "overlap_pct = 100")),
+    "no_rate": ("payload.image_rate_hz", lambda t: t.replace("image_rate_hz = 2.0\n", "")),
+    "rate_and_distance": ("payload.image_rate_hz", lambda t: t.replace("image_rate_hz = 2.0", "image_rate_hz = 2.0\ntrigger_distance_m = 0.5")),
+    "rate_too_slow": ("payload.image_rate_hz", lambda t: t.replace("image_rate_hz = 2.0", "image_rate_hz = 0.5")),
+    "distance_too_far": ("payload.trigger_distance_m", lambda t: t.replace("image_rate_hz = 2.0", "trigger_distance_m = 2.0")),
+    "max_below_survey": ("payload.max_altitude_m", lambda t: t.replace("max_altitude_m = 6.0", "max_altitude_m = 2.0")),
+    "missing_fov": ("payload.fov_across_deg", lambda t: t.replace("fov_across_deg = 60.0\n", "")),
+    "unknown_payload_key": ("payload.zoom", lambda t: t + "zoom = 2\n"),
+    "no_start_actions": ("payload.start_actions", lambda t: t.replace('start_actions = [{ id = "/testauv/camera/enable", params = ["10"] }]\n', "")),
+    "empty_action_id": ("payload.stop_actions[0].id", lambda t: t.replace('"/testauv/camera/disable"', '""')),
+    "mavlink_on_cola2": ("payload.mavlink_command", lambda t: t + 'mavlink_command = "DO_SET_CAM_TRIGG_DIST"\n'),
+    "actions_on_mavlink": ("payload.start_actions", lambda t: as_mavlink(t) + 'start_actions = [{ id = "/x" }]\n'),
+    "unknown_command": ("payload.mavlink_command", lambda t: as_mavlink(t).replace("DO_SET_CAM_TRIGG_DIST", "DO_SET_CAM_TRIGG_INTERVAL")),
+    "no_command": ("payload.mavlink_command", lambda t: as_mavlink(t).replace('mavlink_command = "DO_SET_CAM_TRIGG_DIST"\n', "")),
+    "battery_partial": ("hotel_power_w", lambda t: replace_line(t, "endurance_h", "battery_capacity_wh = 600.0\ncruise_power_w = 100.0")),
+    "battery_and_endurance": ("endurance_h", lambda t: t.replace("endurance_h = 2.0", "endurance_h = 2.0\n" + BATTERY)),
+    "no_descent_speed": ("descent_speed_m_s", lambda t: drop_line(t, "descent_speed_m_s")),
+    "zero_acceleration": ("acceleration_m_s2", lambda t: replace_line(t, "acceleration_m_s2", "acceleration_m_s2 = 0")),
+    "stops_not_bool": ("software.stops_at_waypoints", lambda t: t.replace("terrain_frame = false", 'terrain_frame = false\nstops_at_waypoints = "yes"')),
+}
+
+
+@pytest.mark.parametrize("case", sorted(PAYLOAD_CASES))
+def test_bad_payload_or_battery_names_file_and_key(tmp_path, case):
+    key, edit = PAYLOAD_CASES[case]
+    path = write(tmp_path, edit(GOOD + PAYLOAD))
+    with pytest.raises(VehicleError) as exc:
+        load_vehicle(path)
+    msg = str(exc.value)
+    assert str(path) in msg and f"'{key}'" in msg and "\n" not in msg and ";" in msg
