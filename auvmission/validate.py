@@ -18,6 +18,18 @@ The replay
 * The track is sampled every metre or half a cell, whichever is finer, with the bilinear
   seafloor depth of :meth:`~auvmission.bathymetry.Bathymetry.depth_at`.
 
+Duration (never underestimated)
+-------------------------------
+The replayed track at each leg's speed (turn arcs included); where a leg's depth changes faster
+than the vertical speed allows, the time that change takes (``descent_speed_m_s`` down,
+``ascent_speed_m_s`` up); the dive and the surfacing in place at those speeds; ``v / (2 a)``
+(``acceleration_m_s2``) for every start from rest and every stop: at the first and the last
+moving leg, and at every waypoint between two moving legs for a vehicle that
+``stops_at_waypoints`` (or where the turn is flown as a pivot), where the vehicle also yaws to
+the new heading at its maximum turn rate. The energy and its margin against the reserve come
+from :func:`auvmission.energy.dive_energy`; images, imaged length and area from
+:mod:`auvmission.payload`.
+
 Every limit comes from the vehicle profile; none is a constant here.
 
 Rules (id: severity)
@@ -26,8 +38,12 @@ Rules (id: severity)
 ``depth_beyond_rating``: error; ``shallower_than_operating``: warning (away from the start and
 end); ``rise_too_steep`` / ``descent_too_steep``: error (the commanded or terrain-following
 profile asks for more than the vehicle's incline limits); ``turn``: warning; ``leg_too_long``:
-error; ``endurance``: error; ``format``: error (rules of ``FORMATS.md``); ``zero_length_leg`` and
-``duplicate_waypoint``: warning.
+error; ``energy_reserve``: error (the dive's energy eats into the battery's reserve);
+``format``: error (rules of ``FORMATS.md``); ``zero_length_leg`` and ``duplicate_waypoint``:
+warning; with a ``[payload]`` in the profile, ``payload_switching``: warning (the payload off
+over a survey leg or on over a transit, legs with length) and ``imaging_altitude``: warning
+(over an imaged leg the altitude below :func:`~auvmission.payload.min_valid_altitude_m` or above
+the payload's ``max_altitude_m``).
 """
 
 from __future__ import annotations

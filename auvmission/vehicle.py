@@ -471,13 +471,8 @@ def _parse(path: Path) -> VehicleProfile:
                    f"use one of: {', '.join(KNOWN_FORMATS)}")
 
     sw = data["software"]
-    if not isinstance(sw, dict):
-        raise _err(path, "software", "expected a [software] table",
-                   "write [software] with altitude_mode = true|false and terrain_frame = true|false")
-    for key in sw:
-        if key not in _SOFTWARE_KEYS:
-            raise _err(path, f"software.{key}", "not a [software] key",
-                       f"remove it (known: {', '.join(_SOFTWARE_KEYS)})")
+    _check_table(path, sw, "software", _SOFTWARE_KEYS,
+                 "write [software] with altitude_mode = true|false and terrain_frame = true|false")
     for key in _SOFTWARE_KEYS:
         if key not in sw and key in _SOFTWARE_OPTIONAL:
             continue
@@ -552,15 +547,20 @@ def _actions(path, raw_actions, where) -> tuple:
     return tuple(actions)
 
 
+def _check_table(path, raw, name, known, how):
+    """``[name]`` is a table of only the ``known`` keys."""
+    if not isinstance(raw, dict):
+        raise _err(path, name, f"expected a [{name}] table", how)
+    for key in raw:
+        if key not in known:
+            raise _err(path, f"{name}.{key}", f"not a [{name}] key",
+                       f"remove it (known: {', '.join(known)})")
+
+
 def _payload(path, raw, fmt, nums) -> PayloadSpec:
     """The ``[payload]`` table (see :class:`PayloadSpec` and the README's vehicle keys)."""
-    if not isinstance(raw, dict):
-        raise _err(path, "payload", "expected a [payload] table",
-                   "write [payload] with the camera's fov_along_deg, fov_across_deg, ...")
-    for key in raw:
-        if key not in _PAYLOAD_KEYS:
-            raise _err(path, f"payload.{key}", "not a [payload] key",
-                       f"remove it (known: {', '.join(sorted(_PAYLOAD_KEYS))})")
+    _check_table(path, raw, "payload", sorted(_PAYLOAD_KEYS),
+                 "write [payload] with the camera's fov_along_deg, fov_across_deg, ...")
     for key in ("fov_along_deg", "fov_across_deg", "overlap_pct", "max_altitude_m"):
         if key not in raw:
             raise _err(path, f"payload.{key}", "missing", f"add '{key}' under [payload]")

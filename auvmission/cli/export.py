@@ -145,7 +145,8 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
                    f"({t['energy_used_pct']:.1f} %)")
     else:
         click.echo(f"  energy          {t['energy_used_pct']:.1f} % of the endurance")
-    click.echo(f"  reserve margin  {t['margin_pct']:.1f} % of the battery above the "
+    wh = f"{t['margin_wh']:.0f} Wh, " if t.get("margin_wh") is not None else ""
+    click.echo(f"  reserve margin  {wh}{t['margin_pct']:.1f} % of the battery above the "
                f"{t['reserve_pct']:g} % reserve ({t['margin_s'] / 60:.0f} min)")
     if "images" in t:
         click.echo(f"  images          {t['images']} over {t['imaged_length_m']:.0f} m imaged, "

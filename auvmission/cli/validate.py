@@ -48,7 +48,9 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, ar
     vehicle's mission as `export` would) against the bathymetry and the vehicle before a dive.
 
     Checks seafloor clearance (minimum safe altitude, grounding), rated and operating depths,
-    climb and dive inclines, turns, leg lengths, endurance, the operating area and no-go zones
+    climb and dive inclines, turns, leg lengths, the energy against the battery's reserve, the
+    imaging payload (on over the survey legs, at an altitude where its images are valid), the
+    operating area and no-go zones
     (--area, --avoid), everything within the navigation-drift radius of the track, and the rules
     the vehicle's own software enforces. Exit code 0: pass (warnings allowed); 1: fail; 2: unusable input.
     """
