@@ -18,7 +18,8 @@ actions of each waypoint with the vehicle's profile (:func:`leg_imaging`).
 
 Images along one run of consecutive imaged legs: one at its start (MAVLink ``param3 = 1``,
 trigger now) and one every trigger spacing after it; the imaged seafloor area is the union of the
-footprints of those images (shapely), so crossings are not counted twice.
+footprints of those images (shapely; on one leg they share a heading and overlap, so they form one
+rectangle), so crossings are not counted twice.
 """
 
 from __future__ import annotations
@@ -98,7 +99,7 @@ def imaging_summary(xy, imaged, payload, vehicle, altitude_m: float | None = Non
     seg = np.diff(xy, axis=0)
     length = np.hypot(seg[:, 0], seg[:, 1]) if len(xy) > 1 else np.zeros(0)
     moving = imaged & (length > 0)
-    centres, headings = [], []
+    centres, legs_of = [], []
     n_runs = 0
     k = 0
     n = len(length)
@@ -116,10 +117,8 @@ def imaging_summary(xy, imaged, payload, vehicle, altitude_m: float | None = Non
         at = np.arange(0.0, cum[-1] + _EPS_M, spacing)
         leg = np.clip(np.searchsorted(cum, at, side="right") - 1, 0, len(run) - 1)
         f = (at - cum[leg]) / length[run][leg]
-        p0 = xy[run][leg]
-        d = seg[run][leg]
-        centres.append(p0 + d * f[:, None])
-        headings.append(np.arctan2(d[:, 1], d[:, 0]))
+        centres.append(xy[run][leg] + seg[run][leg] * f[:, None])
+        legs_of.append(run[leg])
         k = j + 1
     out = {
         "footprint_along_m": along,
@@ -133,14 +132,19 @@ def imaging_summary(xy, imaged, payload, vehicle, altitude_m: float | None = Non
     if not centres:
         return out
     c = np.concatenate(centres)
-    th = np.concatenate(headings)
-    u = np.column_stack([np.cos(th), np.sin(th)])  # along track
+    on = np.concatenate(legs_of)
+    # the images of one leg share its heading and overlap (the spacing is at most the footprint),
+    # so their union is one rectangle from the first image's back to the last one's front
+    keys, first = np.unique(on, return_index=True)
+    last = np.append(first[1:], len(on)) - 1
+    u = seg[keys] / length[keys][:, None]  # along track
     v = np.column_stack([-u[:, 1], u[:, 0]])  # across track
-    corners = np.stack([c + sa * along / 2 * u + sc * across / 2 * v
-                        for sa, sc in ((-1, -1), (1, -1), (1, 1), (-1, 1))], axis=1)
-    polys = shapely.polygons(corners)
+    back = c[first] - u * along / 2
+    front = c[last] + u * along / 2
+    corners = np.stack([back - v * across / 2, front - v * across / 2, front + v * across / 2,
+                        back + v * across / 2], axis=1)
     out["images"] = int(len(c))
-    out["imaged_area_m2"] = float(shapely.union_all(polys).area)
+    out["imaged_area_m2"] = float(shapely.union_all(shapely.polygons(corners)).area)
     return out
 
 
