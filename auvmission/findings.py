@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from . import energy, payload
 from .io import jsonable
 
 ERROR = "error"
@@ -125,13 +126,9 @@ class Report:
             f"distance {t['distance_m']:.0f} m, duration {t['duration_s'] / 60:.1f} min",
         ]
         if "energy_used_pct" in t:
-            from .energy import describe
-
-            lines.append(describe(t))
+            lines.append(energy.describe(t))
         if "images" in t:
-            from .payload import describe as imaging
-
-            lines.append(imaging(t))
+            lines.append(payload.describe(t))
         lines += [
             f"minimum altitude {_fmt(t['min_altitude_m'])} m at {_fmt(t['min_altitude_along_m'], 0)} m "
             f"along track, maximum depth {_fmt(t['max_depth_m'])} m",

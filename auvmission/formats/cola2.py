@@ -30,6 +30,7 @@ from lxml import etree
 
 from ..errors import MissionFormatError
 from ..mission import Mission
+from ..payload import leg_imaging
 from ._common import Format, approx_distance_m, check_lat_lon, fail, fdeg, fnum, stem
 
 #: COLA2's max_distance_to_waypoint (metres): 20.10 configuration and 3.x.
@@ -158,8 +159,6 @@ def _payload_switching(mission, vehicle) -> dict:
     payload = getattr(vehicle, "payload", None) if vehicle is not None else None
     if payload is None or not (payload.start_actions and payload.stop_actions):
         return {}
-    from ..payload import leg_imaging
-
     img = list(leg_imaging(mission, vehicle)) + [False]
     out = {}
     for i in range(len(mission.waypoints)):

@@ -35,6 +35,7 @@ from pymavlink import mavutil
 
 from ..errors import MissionFormatError
 from ..mission import Mission
+from ..payload import leg_imaging, trigger_spacing_m
 from ._common import Format, check_lat_lon, fail, stem
 
 ML = mavutil.mavlink
@@ -117,8 +118,6 @@ def _camera_items(mission: Mission, vehicle) -> dict:
     payload = getattr(vehicle, "payload", None) if vehicle is not None else None
     if payload is None or payload.mavlink_command != "DO_SET_CAM_TRIGG_DIST":
         return {}
-    from ..payload import leg_imaging, trigger_spacing_m
-
     img = list(leg_imaging(mission, vehicle)) + [False]
     d = trigger_spacing_m(payload, vehicle)
     out = {}
