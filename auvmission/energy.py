@@ -56,7 +56,7 @@ def describe(totals: dict) -> str:
     where = "above" if margin >= 0 else "INTO"
     if totals.get("energy_wh") is not None:
         return (f"energy {totals['energy_wh']:.0f} Wh of {totals['battery_wh']:.0f} Wh "
-                f"({used:.1f} %; {usable:.0f} % usable), margin {totals['margin_wh']:.0f} Wh "
+                f"({used:.1f} %; {usable:.0f} % usable), margin {abs(totals['margin_wh']):.0f} Wh "
                 f"({abs(margin):.1f} %, {abs(totals['margin_s']) / 60:.0f} min) {where} the reserve")
     return (f"battery {used:.1f} % of the endurance ({usable:.0f} % usable), margin "
             f"{abs(margin):.1f} % ({abs(totals['margin_s']) / 60:.0f} min) {where} the reserve")

@@ -80,8 +80,10 @@ INCLINE_BASELINE_CELLS = 2.0
 #: exactly at a limit reads back a few micrometres longer or a few millionths of a percent
 #: steeper; that is not a finding.
 INCLINE_TOLERANCE_PCT = 0.01
-#: Slack (m) on the altitude band where the images are valid (rule ``imaging_altitude``).
-ALTITUDE_TOLERANCE_M = 0.01
+#: Slack (m) on the altitude band where the images are valid (rule ``imaging_altitude``): about
+#: what a DVL's altitude and the vehicle's altitude control are good to. A climb at the vehicle's
+#: limit that dips a few centimetres below the survey altitude is not a finding.
+ALTITUDE_TOLERANCE_M = 0.1
 
 
 @dataclass
