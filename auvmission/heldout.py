@@ -107,6 +107,16 @@ class HeldOutFits:
         z = z[np.isfinite(z).all(axis=1)]
         if len(z) == 0:
             raise FeatureError("no sample along the path falls on a cell with features")
+        return self.score_features(z)
+
+    def score_features(self, z) -> dict:
+        """As :meth:`score`, for raw features ``z`` (m, d) already sampled (a campaign scores
+        the union of its dives' samples)."""
+        if not self.spaces_:
+            raise FeatureError("HeldOutFits is not fitted yet; call fit(features) first")
+        z = np.asarray(z, dtype=float)
+        if len(z) == 0:
+            raise FeatureError("no feature to score")
         by_k = {k: [] for k in self.ks}
         mc = []
         for sp, centres in zip(self.spaces_, self.centres_):

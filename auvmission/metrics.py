@@ -105,7 +105,8 @@ def path_length(waypoints) -> float:
     return _path_length(waypoints)
 
 
-def evaluate_path(waypoints, features, space, habitat=None, spacing=None) -> dict:
+def evaluate_path(waypoints, features, space, habitat=None, spacing=None, collected=None,
+                  centre_weights=None) -> dict:
     """All metrics of a path over a FeatureRaster, with a fitted FeatureSpace.
 
     The path is sampled along every leg every ``spacing`` metres (default: the feature raster's
@@ -113,8 +114,12 @@ def evaluate_path(waypoints, features, space, habitat=None, spacing=None) -> dic
     raster on the same grid (class ids >= 0, negative = unlabelled): M_H counts the classes
     present in it that any in-grid path sample falls on; ``m_h`` is None without it.
 
-    Returns ``dict(m_pd, m_sd, m_k, m_c, m_h, length_m, n_samples)``; ``n_samples`` counts the
-    samples with features.
+    ``collected``: (m, d) raw features collected before (earlier dives): M_PD, M_SD, M_K and M_C
+    are then those of the union of both sets of features. ``centre_weights`` (K,): the
+    ``objective`` is the weighted sum of the centre terms of M_K (M_K itself without them).
+
+    Returns ``dict(m_pd, m_sd, m_k, m_c, m_h, objective, length_m, n_samples)``; ``n_samples``
+    counts the path's own samples with features.
     """
     if spacing is None:
         spacing = abs(float(features.transform.a))
@@ -127,13 +132,18 @@ def evaluate_path(waypoints, features, space, habitat=None, spacing=None) -> dic
             "are in the feature raster's CRS and inside its valid area"
         )
     z = z[ok]
+    if collected is not None and len(collected):
+        z = np.vstack([np.asarray(collected, dtype=float).reshape(-1, z.shape[1]), z])
     z_w = space.transform(z)
+    cd = farthest_first(as_features(space.centres_w_, "centres"), z_w)
     out = {
         "m_pd": m_pd(z_w),
         "m_sd": m_sd(z_w, space.pool_w_),
-        "m_k": m_k(z_w, space.centres_w_),
+        "m_k": float(cd.sum()),
         "m_c": m_c(space.labels(z), space.n_clusters_),
         "m_h": None,
+        "objective": float(cd.sum() if centre_weights is None
+                           else cd @ np.asarray(centre_weights, dtype=float)),
         "length_m": path_length(waypoints),
         "n_samples": int(ok.sum()),
     }

@@ -113,6 +113,13 @@ class SurveyProblem:
     router: object = field(default=None, repr=False, compare=False)
     #: sentences saying why the bathymetry may not resolve this survey (:func:`check_resolution`)
     warnings: list = field(default_factory=list, repr=False, compare=False)
+    #: (m, d) raw features already collected (earlier dives of a campaign, tracks flown before):
+    #: the farthest-first reward and M_K treat them as part of every path; None: nothing yet
+    collected: np.ndarray | None = field(default=None, repr=False, compare=False)
+    #: (K,) weight of each k-means centre in the planners' objective (sum over the centres of
+    #: weight x distance; see :mod:`auvmission.campaign` for the habitat-uncertainty weights);
+    #: None: every centre weighs 1 and the objective is M_K
+    centre_weights: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         b = self.bathymetry
@@ -137,6 +144,16 @@ class SurveyProblem:
             )
         if self.sample_spacing_m is None:
             self.sample_spacing_m = b.cell_size
+        if self.collected is not None:
+            z = np.asarray(self.collected, dtype=float).reshape(-1, self.features.n_features)
+            self.collected = z[np.isfinite(z).all(axis=1)]
+        if self.centre_weights is not None:
+            w = np.asarray(self.centre_weights, dtype=float).reshape(-1)
+            if w.shape[0] != len(self.space.centres_w_) or not (np.isfinite(w).all()
+                                                                 and (w >= 0).all()):
+                raise InputError(f"centre weights must be {len(self.space.centres_w_)} "
+                                 "non-negative numbers, one per k-means centre")
+            self.centre_weights = w
         if self.constraints is None:
             # checks that do not say how far the vehicle has flown assume the whole budget
             self.constraints = Constraints(b, self.vehicle, area_mask=self.area_mask,
@@ -269,6 +286,38 @@ class SurveyProblem:
         state.pop("_whitened", None)  # rebuilt on demand
         return state
 
+    # ------------------------------------------------------------------ collected before
+    @property
+    def collected_w(self) -> np.ndarray:
+        """(m, d) whitened features already collected (``collected``); (0, d) when none."""
+        z = self.collected
+        if z is None or len(z) == 0:
+            return np.empty((0, self.space.n_features_))
+        return self.space.transform(z)
+
+    def prior_centre_distances(self, centres=None) -> np.ndarray:
+        """(K,) distance of each k-means centre (default the space's) to the nearest feature
+        already collected: the floor every path's M_K terms start from (inf when none)."""
+        from .reward import farthest_first
+
+        c = np.asarray(self.space.centres_w_ if centres is None else centres, dtype=float)
+        return farthest_first(c, self.collected_w)
+
+    def centre_weight_vector(self) -> np.ndarray:
+        """(K,) weights of the objective's centre terms (ones without ``centre_weights``)."""
+        if self.centre_weights is None:
+            return np.ones(len(self.space.centres_w_))
+        return self.centre_weights
+
+    def objective_of(self, z_w) -> float:
+        """The planners' objective for a path's whitened features ``z_w``: the weighted sum over
+        the centres of their distance to the nearest of ``z_w`` and of the features collected
+        before (M_K itself with no weights and nothing collected; lower is better)."""
+        from .reward import farthest_first
+
+        d = np.minimum(farthest_first(self.space.centres_w_, z_w), self.prior_centre_distances())
+        return float(d @ self.centre_weight_vector())
+
     def leg_points(self, p0, p1, include_start: bool = False) -> np.ndarray:
         """Points along a leg every ``sample_spacing_m`` (the end included)."""
         return sample_leg(p0, p1, self.sample_spacing_m, include_start)
@@ -280,7 +329,8 @@ class SurveyProblem:
 
     def evaluate(self, waypoints) -> dict:
         return evaluate_path(np.asarray(waypoints, dtype=float), self.features, self.space,
-                             habitat=self.habitat, spacing=self.sample_spacing_m)
+                             habitat=self.habitat, spacing=self.sample_spacing_m,
+                             collected=self.collected, centre_weights=self.centre_weights)
 
     def random_valid_xy(self, n: int, rng) -> np.ndarray:
         """Random locations valid by the plain state checks (rejection-sampled from valid cells;

@@ -128,3 +128,59 @@ def field_options(func):
     for opt in reversed(opts):
         func = opt(func)
     return func
+
+
+def planning_options(func):
+    """``--planner``, ``--features``, ``--iterations``, ``--time-limit``, ``--restarts``,
+    ``--expansion``, ``--seed`` and ``--param``: how each plan is made, as ``plan`` takes
+    them (for the commands that plan several dives)."""
+    opts = [
+        click.option("--planner", default="rrt", show_default=True,
+                     help="rrt, mcts, templates, transect or tsp."),
+        click.option("--features", "features", default="geometric", show_default=True,
+                     help="'geometric' (slope, aspect, TRI, depth), 'encoded' (an autoencoder "
+                     "trained on this site) or a feature raster from `auvmission features`."),
+        click.option("--iterations", type=int, default=None,
+                     help="Iterations per start (templates: candidates). Default: the "
+                     "planner's own (10000; templates 1000) unless --time-limit is given."),
+        click.option("--time-limit", type=float, default=None,
+                     help="Seconds of planning per dive, shared by the restarts (anytime)."),
+        click.option("--restarts", type=int, default=3, show_default=True,
+                     help="Independent starts per dive; the best by the objective is kept."),
+        click.option("--expansion", type=float, default=None,
+                     help="Expansion distance (m). Default: budget/25, at least 4 cells, at "
+                     "most the vehicle's longest leg."),
+        click.option("--seed", type=int, default=0, show_default=True,
+                     help="Seed of every random choice (dive k plans with seed + k - 1)."),
+        click.option("--param", "params", multiple=True, metavar="KEY=VALUE",
+                     help="Planner parameter, repeatable (e.g. --param k_nearest=30)."),
+    ]
+    for opt in reversed(opts):
+        func = opt(func)
+    return func
+
+
+def campaign_field_options(func):
+    """:func:`field_options` for a campaign: ``--launch`` repeatable (one per dive, or one for
+    all) and ``--recover launch`` meaning each dive's own launch."""
+    opts = [
+        click.option("--launch", "launch", multiple=True, metavar="LAT,LON|E,N",
+                     help="Where a dive starts: LAT,LON in degrees or E,N in the raster's CRS. "
+                     "Repeatable: one per dive, or one for all. Default: the informative "
+                     "start of each dive."),
+        click.option("--recover", default=None, metavar="LAT,LON|E,N|launch",
+                     help="Where every dive must end (within --recover-radius), or 'launch' "
+                     "(each dive's own launch)."),
+        click.option("--recover-radius", type=float, default=None, metavar="M",
+                     help="How near the recovery point a dive must end (m). Default: the "
+                     "vehicle's waypoint tolerance."),
+        click.option("--avoid", multiple=True, metavar="ZONES",
+                     help="No-go zones: a GeoJSON file of polygons (lon/lat), or a "
+                     "QGroundControl .plan (its exclusion fence). Repeatable."),
+        click.option("--avoid-buffer", type=float, default=None, metavar="M",
+                     help="Clearance kept from the no-go zones (m). Default: the vehicle's "
+                     "zone_buffer_m."),
+    ]
+    for opt in reversed(opts):
+        func = opt(func)
+    return func

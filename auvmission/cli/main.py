@@ -17,6 +17,7 @@ COMMANDS = [
     ("export", "export"),
     ("validate", "validate"),
     ("evaluate", "evaluate"),
+    ("campaign", "campaign"),
     ("plot", "plot"),
 ]
 

@@ -341,6 +341,13 @@ def fmt_counts(counter) -> str:
     return ", ".join(f"{k} {v}" for k, v in counter.most_common())
 
 
+def _objective(result) -> float:
+    """What the restarts are ranked by: the problem's objective (M_K, centre-weighted and with
+    the features collected before, see :meth:`SurveyProblem.objective_of`)."""
+    m = result.metrics
+    return m.get("objective", m["m_k"])
+
+
 def plan_multistart(planner: Planner, problem, stop: Termination, seed: int = 0,
                     restarts: int = 3, progress=None) -> PlanResult:
     """Run ``restarts`` independent plans (seeds derived from ``seed``) and keep the best by M_K
@@ -358,7 +365,7 @@ def plan_multistart(planner: Planner, problem, stop: Termination, seed: int = 0,
         res = planner.plan(problem, Termination(sub.max_iterations, sub.time_limit_s), seed=s)
         total.update(res.rejections)
         all_mk.append(res.metrics.get("m_k"))
-        if best is None or res.metrics["m_k"] < best.metrics["m_k"]:
+        if best is None or _objective(res) < _objective(best):
             best = res
         if progress is not None:
             progress(i + 1, restarts)

@@ -39,7 +39,8 @@ import math
 import numpy as np
 
 from ..legs import n_steps
-from .toolkit import AimPool, centre_distances, leg_features, planned_max_turn, wrap
+from .toolkit import (AimPool, centre_distances, leg_features, objective_terms,
+                      planned_max_turn, wrap)
 
 #: Pool locations short-listed per completion leg (by gain and by gain per metre).
 COMPLETION_SHORTLIST = 256
@@ -56,10 +57,12 @@ def completion_constraints(constraints):
     return constraints.with_incline_margin(COMPLETION_INCLINE_MARGIN)
 
 
-def coverage_gain(centre_d, pool_cd):
+def coverage_gain(centre_d, pool_cd, weights=None):
     """M_K decrease if each pool location's feature joined a path whose minimum distance to
-    every k-means centre is ``centre_d`` (K,): ``sum_k max(0, centre_d[k] - d(z_i, c_k))``."""
-    return np.maximum(centre_d[None, :] - pool_cd, 0.0).sum(axis=-1)
+    every k-means centre is ``centre_d`` (K,): ``sum_k max(0, centre_d[k] - d(z_i, c_k))``
+    (each term times ``weights[k]`` when given: the decrease of the weighted objective)."""
+    gain = np.maximum(centre_d[None, :] - pool_cd, 0.0)
+    return gain.sum(axis=-1) if weights is None else gain @ np.asarray(weights, dtype=float)
 
 
 def complete_path(problem, path, budget, step_max, min_step, pool: AimPool, pool_cd,
@@ -91,7 +94,7 @@ class _Completion:
         self.path = [np.asarray(q, dtype=float) for q in np.atleast_2d(path)]
         self.budget, self.step_max, self.min_step = float(budget), float(step_max), min_step
         self.pool, self.pool_cd = pool, pool_cd
-        self.centres = np.asarray(problem.space.centres_w_, dtype=float)
+        self.centres, self.floor, self.weights = objective_terms(problem)
         self.spacing = float(problem.sample_spacing_m)
         wp = np.asarray(self.path)
         if len(wp) == 1:
@@ -114,8 +117,11 @@ class _Completion:
     def complete(self):
         if len(self.z0) == 0 or len(self.pool) == 0:
             return np.asarray(self.path), np.full(len(self.centres), np.inf)
-        self.centre_d = centre_distances(self.z0, self.centres)
+        self.centre_d = np.minimum(self.floor, centre_distances(self.z0, self.centres))
         self.reward = AimPool(self.pool.xy, self.pool.z)  # farthest-first against this path
+        prior_sq = getattr(self.pool, "prior_sq", None)
+        if prior_sq is not None:  # and against the features collected before
+            self.reward.tracker.set_sq(prior_sq.copy())
         for s in range(0, len(self.z0), 256):
             self.reward.collect(self.z0[s:s + 256])
         while self.budget - self.cost >= self.min_step - _EPS:
@@ -157,7 +163,7 @@ class _Completion:
         reach = (dist <= left) & (dist > self.near)
         if not reach.any():
             reach = dist > self.near
-        gain = np.where(reach, coverage_gain(self.centre_d, self.pool_cd), 0.0)
+        gain = np.where(reach, coverage_gain(self.centre_d, self.pool_cd, self.weights), 0.0)
         rate = gain / np.maximum(dist, step)
         t = int(np.argmax(rate))
         scoring = rate[t] > _EPS
@@ -195,7 +201,7 @@ class _Completion:
                        - self.centres[None, None, :, :]) ** 2).sum(-1))
         dc = np.where(good[..., None], dc, np.inf).min(axis=1)
         cd = np.minimum(self.centre_d[None, :], dc)  # (n, K)
-        score = self.centre_d.sum() - cd.sum(axis=1)
+        score = (self.centre_d[None, :] - cd) @ self.weights
         # plus one step's worth of the best gain per metre from the leg's end, over a short
         # list: the highest gains and the highest gains per metre
         k = self.n_short
@@ -204,7 +210,7 @@ class _Completion:
         short = short[gain[short] > 0.0]
         if short.size:
             pxy = self.pool.xy[short]
-            g = np.maximum(cd[:, None, :] - self.pool_cd[short][None, :, :], 0.0).sum(-1)
+            g = np.maximum(cd[:, None, :] - self.pool_cd[short][None, :, :], 0.0) @ self.weights
             dd = np.hypot(pxy[None, :, 0] - ends[:, None, 0], pxy[None, :, 1] - ends[:, None, 1])
             score = score + step * (g / np.maximum(dd, step)).max(axis=1)
         return score, leg_z

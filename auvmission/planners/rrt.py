@@ -56,6 +56,7 @@ import math
 
 import numpy as np
 
+from ..reward import farthest_first
 from .base import Param, Planner, PlanResult, Status, register
 from .completion import complete_path, completion_constraints
 from .start import choose_start, step_length_m
@@ -63,6 +64,7 @@ from .toolkit import (
     AimPool,
     centre_distances,
     clamp_turn,
+    objective_terms,
     pairwise_distances,
     planned_max_turn,
 )
@@ -200,7 +202,8 @@ class _RRTRun:
         spacing = float(problem.sample_spacing_m)
         self.spacing = spacing
         self.leg_max = int(math.ceil(self.step_max / spacing)) + 2
-        self.centres = np.asarray(problem.space.centres_w_, dtype=float)
+        self.centres, self.floor, self.weights = objective_terms(problem)
+        self.prior_w = problem.collected_w if hasattr(problem, "collected_w") else None
         self.best_reward = 0.0
         self.rewards = []
         self.grown = 0
@@ -226,7 +229,8 @@ class _RRTRun:
         depth_max = int(self.budget // self.step_max) + 3
         tree = _Tree(cap, depth_max, self.leg_max, dim, len(self.centres))
         tree.add(start, 0.0, np.nan, -1, 0.0, _pad(z0, self.leg_max),
-                 self.budget >= self.min_step - _EPS, centre_distances(z0, self.centres))
+                 self.budget >= self.min_step - _EPS,
+                 np.minimum(self.floor, centre_distances(z0, self.centres)))
         self.pool.collect(z0)
         return tree
 
@@ -285,6 +289,8 @@ class _RRTRun:
             near = np.arange(m)
         ids = tree.open_id[near]
         gain = tree.best_gain(ids, tz)
+        if np.isfinite(pool.prior_sq[t]):  # the target's distance to earlier dives caps it
+            gain = np.minimum(gain, pool.prior_sq[t] - pool.tracker.candidates_sq[t])
         if self.p["select"] != "gain":
             tz_sq = self.pool.tracker.candidates_sq[t]
             gain = tree.reward[ids] + np.sqrt(np.maximum(gain + tz_sq, 0.0))
@@ -321,7 +327,10 @@ class _RRTRun:
         pf = tree.path_features(node)
         dd = (np.einsum("ij,ij->i", lz, lz)[:, None] + np.einsum("ij,ij->i", pf, pf)[None, :]
               - 2.0 * (lz @ pf.T))
-        inc = float(np.sqrt(max(float(dd.min(axis=1).max()), 0.0)))
+        near_sq = dd.min(axis=1)
+        if self.prior_w is not None and len(self.prior_w):  # earlier dives count as the path
+            near_sq = np.minimum(near_sq, farthest_first(lz, self.prior_w) ** 2)
+        inc = float(np.sqrt(max(float(near_sq.max()), 0.0)))
         cost = float(tree.cost[node] + math.hypot(p1[0] - p0[0], p1[1] - p0[1]))
         reward = float(tree.reward[node] + inc)
         tree.add(p1, cost, bearing, node, reward, _pad(lz, self.leg_max),
@@ -342,7 +351,7 @@ class _RRTRun:
         n_nodes = tree.n
         n_top = min(p["n_rerank"], n_nodes)
         by_reward = np.argsort(-tree.reward[:n_nodes], kind="stable")[:n_top]
-        by_mk = np.argsort(tree.mk[:n_nodes].sum(axis=1), kind="stable")[:n_top]
+        by_mk = np.argsort(tree.mk[:n_nodes] @ self.weights, kind="stable")[:n_top]
         order = list(dict.fromkeys([int(i) for i in by_reward] + [int(i) for i in by_mk]))
         best_path, best_mk, best_node, completed = None, np.inf, 0, 0
         if p["complete"]:
@@ -357,9 +366,10 @@ class _RRTRun:
                 full, cd = complete_path(self.problem, path, self.budget, self.step_max,
                                          self.min_step, self.pool, pool_cd, constraints=strict)
                 legs = len(full) - len(path)
-                path, mk = full, float(cd.sum())
+                path, mk = full, float(cd @ self.weights)
             else:
-                mk = self.problem.evaluate(path)["m_k"]
+                ev = self.problem.evaluate(path)
+                mk = ev.get("objective", ev["m_k"])
             if mk < best_mk or best_path is None:
                 best_path, best_mk, best_node, completed = path, mk, i, legs
         if best_path is None:

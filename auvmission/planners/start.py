@@ -25,7 +25,7 @@ from scipy.spatial import cKDTree
 
 from ..errors import InputError
 from .base import NoFeasibleStart, fmt_counts
-from .toolkit import pairwise_distances, unit
+from .toolkit import objective_terms, pairwise_distances, unit
 
 #: Headings tried from a candidate start, evenly spaced over the circle.
 N_HEADINGS = 16
@@ -55,7 +55,7 @@ def vicinity_scores(problem, xy, radius_m, rng=None) -> np.ndarray:
     """
     xy = np.atleast_2d(np.asarray(xy, dtype=float))
     space = problem.space
-    centres = np.asarray(space.centres_w_, dtype=float)
+    centres, floor, weights = objective_terms(problem)
     pool_xy = getattr(space, "pool_xy_", None)
     pool_w = getattr(space, "pool_w_", None)
     if pool_xy is None or pool_w is None or len(pool_xy) == 0:
@@ -81,7 +81,9 @@ def vicinity_scores(problem, xy, radius_m, rng=None) -> np.ndarray:
             offsets = np.concatenate([[0], np.cumsum(lens[has])[:-1]])
             mins = np.minimum.reduceat(d_pool[flat], offsets, axis=0)
             best[has] = np.minimum(best[has], mins)
-    return best.sum(axis=1)
+    seen = np.isfinite(best).all(axis=1)
+    best = np.minimum(best, floor[None, :])  # the features collected before lower every term
+    return np.where(seen, np.where(seen[:, None], best, 0.0) @ weights, np.inf)
 
 
 def leaving_headings(problem, xy, n_headings: int = N_HEADINGS, rng=None) -> int:

@@ -65,6 +65,7 @@ from ..errors import InputError, PlanningError
 from ..legs import n_pieces, sample_legs
 from .base import Param, Planner, PlanResult, Status, register
 from .start import step_length_m
+from .toolkit import objective_terms
 
 SHAPES = ("broad_grid", "lawnmower")
 #: Candidates generated and scored at once.
@@ -366,7 +367,7 @@ class TemplatePlacement(Planner):
         z, own = z[good], own[good]
         if len(z) == 0:
             return mk
-        centres = np.asarray(problem.space.centres_w_, dtype=float)
+        centres, floor, weights = objective_terms(problem)
         c2 = np.einsum("ij,ij->i", centres, centres)
         best = np.full((n, len(centres)), np.inf)
         for s in range(0, len(z), POINT_CHUNK):
@@ -379,7 +380,8 @@ class TemplatePlacement(Planner):
             mins = np.minimum.reduceat(d2, run, axis=0)
             best[oo[run]] = np.minimum(best[oo[run]], mins)
         has = np.isfinite(best).all(axis=1)
-        mk[has] = np.sqrt(best[has]).sum(axis=1)
+        # the features collected before lower every term; the objective weighs them
+        mk[has] = np.minimum(np.sqrt(best[has]), floor[None, :]) @ weights
         return mk
 
     def _plan(self, problem, stop, rng) -> PlanResult:

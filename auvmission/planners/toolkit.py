@@ -9,6 +9,10 @@
   reward against everything collected so far is kept current (one
   :class:`~auvmission.reward.NearestTracker`), and :func:`centre_distances`, the distance of
   each k-means centre to the nearest of some features (the terms of M_K).
+* **Collected before** (earlier dives of a campaign): :meth:`AimPool.draw` seeds every pool
+  with the problem's ``collected`` features, and :func:`objective_terms` gives the centres, the
+  floor their distances start from and their weights, so that every planner's M_K (and the
+  objective it ranks by) counts what was collected before.
 * **Angles**: :func:`auvmission.legs.wrap`, :func:`~auvmission.legs.clamp_turn` and
   :func:`planned_max_turn`, the sharpest turn a planner asks for on a leg: the constraints'
   limit less a relative :data:`TURN_MARGIN`, so rounding never fails a planned turn.
@@ -25,7 +29,23 @@ from ..reward import NearestTracker
 from ..turns import TURN_MARGIN, pieces_valid
 
 __all__ = ["AimPool", "TURN_MARGIN", "angle_diff", "centre_distances", "clamp_turn",
-           "leg_features", "pieces_valid", "planned_max_turn", "sample_legs", "unit", "wrap"]
+           "leg_features", "objective_terms", "pieces_valid", "planned_max_turn", "sample_legs",
+           "unit", "wrap"]
+
+#: Collected features added to a tracker per update (bounds the distance block).
+COLLECT_BLOCK = 256
+
+
+def objective_terms(problem):
+    """``(centres (K, d), floor (K,), weights (K,))``: the problem's k-means centres, each one's
+    distance to the features collected before (inf when none; a path's centre distances start
+    from it) and its weight in the objective (ones unless the problem has centre weights)."""
+    centres = np.asarray(problem.space.centres_w_, dtype=float)
+    prior = getattr(problem, "prior_centre_distances", None)
+    floor = prior(centres) if prior is not None else np.full(len(centres), np.inf)
+    weights = (problem.centre_weight_vector() if hasattr(problem, "centre_weight_vector")
+               else np.ones(len(centres)))
+    return centres, floor, weights
 
 
 
@@ -69,6 +89,7 @@ class AimPool:
         self.xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         self.z = np.asarray(z, dtype=float)
         self.tracker = NearestTracker(self.z, exact=False)
+        self.prior_sq = self.tracker.sq.copy()
 
     @classmethod
     def draw(cls, problem, n: int, rng) -> "AimPool":
@@ -76,7 +97,17 @@ class AimPool:
         xy = problem.random_valid_xy(int(n), rng)
         z = problem.features_w(xy)
         ok = np.isfinite(z).all(axis=1)
-        return cls(xy[ok], z[ok])
+        return cls(xy[ok], z[ok]).seeded(problem)
+
+    def seeded(self, problem) -> "AimPool":
+        """This pool with the problem's features collected before (earlier dives) collected;
+        :attr:`prior_sq` keeps the squared rewards they leave (inf when none)."""
+        prior = getattr(problem, "collected_w", None)
+        if prior is not None and len(prior):
+            for s in range(0, len(prior), COLLECT_BLOCK):
+                self.collect(prior[s:s + COLLECT_BLOCK])
+        self.prior_sq = self.tracker.sq.copy()
+        return self
 
     def __len__(self):
         return len(self.xy)

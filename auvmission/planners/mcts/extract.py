@@ -44,7 +44,11 @@ class Extractor:
         """M_K of a path at the problem's sample spacing (inf without features)."""
         z = self.problem.features_w(path_points(path, self.eval_spacing))
         z = z[np.isfinite(z).all(axis=1)]
-        return math.inf if len(z) == 0 else m_k(z, self.centres)
+        if len(z) == 0:
+            return math.inf
+        if hasattr(self.problem, "objective_of"):  # with the features collected before
+            return self.problem.objective_of(z)
+        return m_k(z, self.centres)
 
     def _spent(self, path) -> bool:
         return self.policy.remaining(path_length(path)) < self.policy.min_step

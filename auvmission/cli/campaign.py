@@ -1,0 +1,282 @@
+"""``auvmission campaign``: several dives, each exploring what the earlier ones did not."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from .common import (
+    PlannerCommand,
+    area_option,
+    campaign_field_options,
+    crs_option,
+    echo_warnings,
+    handle_errors,
+    overwrite_option,
+    planning_options,
+    values_option,
+    vehicle_option,
+)
+
+
+@click.command("campaign", cls=PlannerCommand)
+@click.argument("bathy", type=click.Path(dir_okay=False))
+@vehicle_option()
+@click.option("--dives", type=int, default=2, show_default=True, help="Dives to plan.")
+@click.option("--budget", type=float, required=True,
+              help="Distance budget of each dive in metres (no dive is longer).")
+@campaign_field_options
+@click.option("--launch-candidates", "candidates", default=None, type=click.Path(dir_okay=False),
+              help="Points where the boat can deploy: a CSV with lat,lon columns or a GeoJSON "
+              "of Points. Each dive is planned from every one and starts from the one whose "
+              "dive gives the lowest campaign objective (M_K over all dives so far).")
+@click.option("--prior", "prior", multiple=True, type=click.Path(dir_okay=False),
+              metavar="TRACK",
+              help="A track flown before, whose features count as collected: a plan "
+              "(.geojson), a mission file (COLA2 .xml, .waypoints, .plan, our .csv or "
+              ".geojson) or a navigation log CSV with lat,lon (or latitude,longitude) "
+              "columns. Repeatable.")
+@click.option("--labels", default=None, type=click.Path(dir_okay=False),
+              help="Habitat labels of an earlier dive: a CSV of lat, lon, class per image "
+              "position. A random forest fitted on the features there weighs each k-means "
+              "centre by 1 + --uncertainty-weight x its mean predictive entropy, so the dives "
+              "go where the habitat model is least sure.")
+@click.option("--uncertainty-weight", type=float, default=None, metavar="W",
+              help="Weight of the habitat model's uncertainty (with --labels; 0 turns it off). "
+              "Default: 2.")
+@planning_options
+@click.option("--format", "fmt", default=None,
+              help="Mission format of the dive files. Default: the vehicle's default format.")
+@click.option("--vertical-mode", type=click.Choice(["altitude", "depth"]), default=None,
+              help="As for `export`: hold the survey altitude where the vehicle and the format "
+              "support it, else fly computed depths.")
+@click.option("--force", is_flag=True,
+              help="Write the dive files even if a dive fails validation.")
+@click.option("-o", "--output", required=True, type=click.Path(file_okay=False),
+              help="Folder to write into (created if missing): diveN.geojson, the diveN "
+              "mission files, campaign.png, campaign.md and campaign.json.")
+@area_option
+@values_option
+@crs_option
+@overwrite_option
+@handle_errors
+def campaign(bathy, vehicle, dives, budget, launch, recover, recover_radius, avoid, avoid_buffer,
+             candidates, prior, labels, uncertainty_weight, planner, features, iterations,
+             time_limit, restarts, expansion, seed, params, fmt, vertical_mode, force, output,
+             area, values, raster_crs, overwrite):
+    """Plan --dives dives over BATHY, one after the other: dive k treats the features sampled
+    along dives 1..k-1 (and along the --prior tracks) as collected, in its reward, its M_K and
+    its metrics, so it goes where the earlier dives did not.
+
+    Each dive's plan (the GeoJSON `plan` writes) and its mission file (through the validation
+    gate of `export`; a dive that fails it stops the campaign, exit code 3, nothing written,
+    unless --force) go into the --output folder with a map of all dives (campaign.png) and a
+    table (campaign.md, campaign.json) of the campaign's M_K and M_C, held-out and in-sample,
+    over the union of all samples after each dive."""
+    from ..campaign import DEFAULT_UNCERTAINTY_WEIGHT
+    from ..errors import InputError, ValidationFailed
+    from ..pipeline import build_problem, parse_params, parse_point
+    from ..planners import planner_names
+
+    kw = parse_params(params)
+    if planner not in planner_names():
+        raise InputError(f"--planner {planner!r}: choose one of {', '.join(planner_names())}")
+    if uncertainty_weight is not None and labels is None:
+        raise InputError("--uncertainty-weight applies with --labels; give the labels CSV")
+    if launch and candidates:
+        raise InputError("give --launch or --launch-candidates, not both")
+    if dives < 1:
+        raise InputError(f"--dives {dives}: give at least one dive")
+    if launch and len(launch) not in (1, dives):
+        raise InputError(f"{len(launch)} --launch points for {dives} dives: give one for every "
+                         "dive, or one for all")
+    from ..vehicle import load_vehicle
+
+    prof = load_vehicle(vehicle)
+    folder, paths = _outputs(output, dives, prof, fmt, overwrite)
+    base = build_problem(bathy, prof, budget, features=features, area=area, values=values,
+                         crs=raster_crs, expansion_m=expansion, seed=seed,
+                         avoid=list(avoid) or None, avoid_buffer_m=avoid_buffer,
+                         recover_radius_m=recover_radius)
+    echo_warnings(base.warnings)
+    b = base.bathymetry
+    launches = [parse_point(q, b, "--launch") for q in launch] or None
+    cand = None
+    if candidates:
+        from ..campaign import read_points
+
+        cand = read_points(candidates, b)
+    rec = None
+    if recover is not None:
+        rec = "launch" if recover.strip().lower() == "launch" else parse_point(recover, b,
+                                                                              "--recover")
+    from ..campaign import (campaign_metrics, prior_features, read_labels, table_markdown,
+                            uncertainty_weights, HabitatModel)
+
+    z_prior = prior_features(prior, b, base.features, base.sample_spacing_m,
+                             warn=lambda w: echo_warnings([w])) if prior else None
+    weights, model = None, None
+    if labels:
+        zl, yl = read_labels(labels, b, base.features)
+        model = HabitatModel(random_state=seed).fit(zl, yl)
+        w = DEFAULT_UNCERTAINTY_WEIGHT if uncertainty_weight is None else uncertainty_weight
+        weights = uncertainty_weights(base.space, model, w)
+    from ..campaign import plan_campaign
+
+    camp = plan_campaign(base, dives, launches=launches, candidates=cand, recover=rec,
+                         planner=planner, iterations=iterations, time_limit=time_limit,
+                         restarts=restarts, seed=seed, params=kw, prior=z_prior,
+                         centre_weights=weights,
+                         progress=lambda line: click.echo(f"planning {line} ...", err=True))
+    echo_warnings(camp.warnings)
+    try:
+        written = _write(camp, base, prof, folder, paths, fmt, vertical_mode, force, overwrite,
+                         seed, prior, labels, weights, model)
+    except ValidationFailed as exc:
+        click.echo(exc.report.to_text())
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(exc.exit_code)
+    rows = written["rows"]
+    click.echo(table_markdown(rows, written["n_fits"]), nl=False)
+    for d in written["dives"]:
+        click.echo(f"  dive {d['dive']}: {d['length_m']:.0f} m, {d['plan']}, {d['mission']} "
+                   f"({d['validation']})")
+    click.echo(f"  written to {folder}")
+
+
+def _outputs(output, dives, prof, fmt, overwrite):
+    """The output folder and every file the campaign writes, all checked before any work."""
+    from pathlib import Path
+
+    from .. import formats
+    from ..errors import InputError
+    from ..io import check_output
+
+    folder = Path(output)
+    if folder.exists() and not folder.is_dir():
+        raise InputError(f"{folder}: is a file; give a folder for -o")
+    parent = folder.parent if str(folder.parent) else Path(".")
+    if not parent.is_dir():
+        raise InputError(f"{folder}: folder {parent} does not exist; create it first")
+    name = formats.get(fmt).name if fmt else formats.get(prof.default_format).name
+    ext = formats.get(name).extensions[0]
+    paths = {"dives": [(folder / f"dive{k}.geojson", folder / f"dive{k}{ext}")
+                       for k in range(1, dives + 1)],
+             "map": folder / "campaign.png", "md": folder / "campaign.md",
+             "json": folder / "campaign.json", "format": name}
+    if folder.is_dir():
+        for p in [q for pair in paths["dives"] for q in pair] + [paths["map"], paths["md"],
+                                                                 paths["json"]]:
+            check_output(p, overwrite)
+    return folder, paths
+
+
+def _write(camp, base, prof, folder, paths, fmt, vertical_mode, force, overwrite, seed, prior,
+           labels, weights, model):
+    """Export every dive through the validation gate into temporary files, then write the map
+    and the tables and move everything into place (nothing is left half-written)."""
+    import contextlib
+    import json
+    import os
+    import tempfile
+    from pathlib import Path
+
+    from ..export import export_plan
+    from ..heldout import held_out_fits, summarise
+    from ..io import atomic_write, jsonable
+    from ..plot import plot_paths
+
+    from ..campaign import campaign_metrics, table_markdown
+
+    folder.mkdir(exist_ok=True)
+    fits = held_out_fits(base, seed=seed)
+    tmp = Path(tempfile.mkdtemp(prefix=".campaign-", dir=folder))
+    moves, dives = [], []
+    try:
+        for d, (plan_path, mission_path) in zip(camp.dives, paths["dives"]):
+            plan = d.plan
+            own = base.evaluate(d.result.path)  # this dive alone
+            own.pop("objective", None)
+            held = summarise(fits.score(d.result.path, base.features, base.sample_spacing_m))
+            plan.metrics = {**own, "time_s": plan.metrics.get("time_s"),
+                            "iterations": plan.metrics.get("iterations"),
+                            "held_out": {**held, "n_fits": fits.n_fits,
+                                         "n_centres": fits.n_centres, "seeds": fits.seeds_},
+                            "campaign": {"dive": d.index, "dives": len(camp.dives),
+                                         "m_k": d.result.metrics["m_k"],
+                                         "m_c": d.result.metrics["m_c"],
+                                         "objective": d.result.metrics.get("objective")}}
+            # beside its final place, so the bathymetry's relative path holds
+            t_plan = folder / f".{plan_path.stem}.{tmp.name}.geojson"
+            plan.save(t_plan)
+            moves.append((t_plan, plan_path))
+            t_mission = tmp / mission_path.name
+            res = export_plan(plan, prof, base.bathymetry, t_mission, fmt=paths["format"],
+                              vertical_mode=vertical_mode, force=force)
+            moves.append((t_mission, mission_path))
+            ll = None if d.launch is None else base.bathymetry.xy_to_lonlat(
+                [d.launch[0]], [d.launch[1]])
+            dives.append({
+                "dive": d.index, "plan": str(plan_path), "mission": str(mission_path),
+                "format": res.fmt, "validation": res.report.verdict,
+                "length_m": float(d.result.length_m), "status": d.result.status,
+                "n_samples": int(len(d.features)),
+                "launch": None if ll is None else {"lat": float(ll[1][0]), "lon": float(ll[0][0]),
+                                                   "xy": [float(v) for v in d.launch]},
+                "launch_candidate": None if d.candidate is None else d.candidate + 1,
+                "candidates_tried": [{"candidate": c + 1, "objective": o}
+                                     for c, o in d.tried if c is not None],
+                "own": {"m_k": own["m_k"], "m_c": own["m_c"], "m_k_held_out": held["m_k"],
+                        "m_c_held_out": held["m_c"]},
+            })
+        rows = campaign_metrics(camp, base.space, fits)
+        tracks = {f"dive {d.index}": d.result.path for d in camp.dives}
+        if prior:
+            from ..campaign import read_track_lonlat
+
+            for i, t in enumerate(prior, start=1):
+                ll = read_track_lonlat(t)
+                x, y = base.bathymetry.lonlat_to_xy(ll[:, 0], ll[:, 1])
+                tracks[f"prior {i}"] = list(zip(x, y))
+        points = {f"launch {d.index}": d.launch for d in camp.dives if d.launch is not None}
+        t_map = tmp / paths["map"].name
+        plot_paths(base.bathymetry, tracks, t_map, field=base.field_geometry, points=points or None,
+                   title=f"campaign: {len(camp.dives)} dives of {base.budget_m:g} m")
+        moves.append((t_map, paths["map"]))
+        record = {"dives": dives, "table": rows, "budget_m": float(base.budget_m),
+                  "vehicle": prof.name, "planner": camp.dives[0].plan.planner,
+                  "seed": seed, "held_out": fits.settings(),
+                  "prior_tracks": [str(t) for t in prior],
+                  "prior_samples": int(len(camp.prior)),
+                  "labels": None if labels is None else {
+                      "file": str(labels), "classes": model.classes_,
+                      "centre_weights": [float(w) for w in weights]},
+                  "warnings": list(camp.warnings)}
+        t_json, t_md = tmp / paths["json"].name, tmp / paths["md"].name
+        with atomic_write(t_json) as fh:
+            fh.write(json.dumps(jsonable(record), indent=1) + "\n")
+        moves.append((t_json, paths["json"]))
+        with atomic_write(t_md) as fh:
+            fh.write(f"# Campaign: {len(camp.dives)} dives of {base.budget_m:g} m "
+                     f"({camp.dives[0].plan.planner}, {prof.name})\n\n")
+            fh.write(table_markdown(rows, fits.n_fits))
+        moves.append((t_md, paths["md"]))
+        from ..errors import OutputExistsError
+
+        for _, final in moves:  # re-checked right before anything is moved
+            if final.exists() and not overwrite:
+                raise OutputExistsError(f"{final}: already exists; choose another folder or "
+                                        "pass --overwrite")
+        for src, final in moves:
+            os.replace(src, final)
+    finally:
+        for src, _ in moves:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(src)
+        for p in tmp.glob("*"):
+            with contextlib.suppress(OSError):
+                p.unlink()
+        with contextlib.suppress(OSError):
+            tmp.rmdir()
+    return {"rows": rows, "dives": dives, "n_fits": fits.n_fits}
