@@ -118,8 +118,9 @@ def evaluate_path(waypoints, features, space, habitat=None, spacing=None, collec
     are then those of the union of both sets of features. ``centre_weights`` (K,): the
     ``objective`` is the weighted sum of the centre terms of M_K (M_K itself without them).
 
-    Returns ``dict(m_pd, m_sd, m_k, m_c, m_h, objective, length_m, n_samples)``; ``n_samples``
-    counts the path's own samples with features.
+    Returns ``dict(m_pd, m_sd, m_k, m_c, m_h, length_m, n_samples)`` (and ``objective`` with
+    ``collected`` or ``centre_weights``); ``n_samples`` counts the path's own samples with
+    features.
     """
     if spacing is None:
         spacing = abs(float(features.transform.a))
@@ -142,11 +143,12 @@ def evaluate_path(waypoints, features, space, habitat=None, spacing=None, collec
         "m_k": float(cd.sum()),
         "m_c": m_c(space.labels(z), space.n_clusters_),
         "m_h": None,
-        "objective": float(cd.sum() if centre_weights is None
-                           else cd @ np.asarray(centre_weights, dtype=float)),
         "length_m": path_length(waypoints),
         "n_samples": int(ok.sum()),
     }
+    if collected is not None or centre_weights is not None:
+        out["objective"] = float(cd.sum() if centre_weights is None
+                                 else cd @ np.asarray(centre_weights, dtype=float))
     if habitat is not None:
         hab = np.asarray(habitat)
         if hab.shape != tuple(features.shape):
