@@ -89,6 +89,15 @@ def _numbers(text, flag, kind=float, example="1000,2500,5000,10000"):
 @click.option("--k-sweep", default="5,10,20", show_default=True, metavar="K1,K2,...",
               help="Other Ks at which the held-out M_K / L_B is also reported.")
 @click.option("--no-figures", is_flag=True, default=False, help="Write only the JSON and Markdown.")
+@click.option("--campaign", "campaign", is_flag=True, default=False,
+              help="Instead: one dive of 2 x --budget against two dives of --budget from the "
+              "best two launch points (of --launch-candidates, default the flyable points "
+              "nearest the centres of the raster's four quadrants), by held-out M_K and M_C "
+              "over --runs seeds; writes campaign.json and campaign.md.")
+@click.option("--launch-candidates", "launch_candidates", default=None,
+              type=click.Path(dir_okay=False),
+              help="With --campaign: the launch points to choose from (a CSV with lat,lon "
+              "columns or a GeoJSON of Points).")
 @field_options
 @area_option
 @values_option
@@ -97,8 +106,8 @@ def _numbers(text, flag, kind=float, example="1000,2500,5000,10000"):
 @handle_errors
 def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat, iterations,
              time_limit, restarts, transects, jobs, seed, params, eval_centres, eval_fits, k_sweep,
-             output, no_figures, launch, recover, recover_radius, avoid, avoid_buffer, area,
-             values, raster_crs, overwrite):
+             output, no_figures, campaign, launch_candidates, launch, recover, recover_radius,
+             avoid, avoid_buffer, area, values, raster_crs, overwrite):
     """Run every planner --runs times over BATHY and compare them with the mean of --transects
     random transects (L_B): writes results.json, results.md and the figures into -o FOLDER, and
     prints the tables.
@@ -123,6 +132,10 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
               params=_planner_params(params, names), n_fits=eval_fits, eval_centres=eval_centres,
               k_sweep=_numbers(k_sweep, "--k-sweep", int, "5,10,20"))
     HeldOutFits(n_fits=eval_fits, n_centres=eval_centres, k_sweep=tuple(kw["k_sweep"]))  # checks
+    if campaign or launch_candidates:
+        return _campaign(bathy, vehicle, budget, sweep, names, kw, features, area, values,
+                         raster_crs, launch, recover, recover_radius, avoid, avoid_buffer,
+                         launch_candidates, campaign, output, overwrite)
     check_results_folder(output, overwrite, sweep=sweep)
     spec = ProblemSpec(bathy=bathy, vehicle=vehicle, budget_m=budget or max(blist or [1.0]),
                        features=features, habitat=habitat, area=area, values=values,
@@ -143,5 +156,47 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
         echo_warnings(problem.warnings)
         result = run_evaluation(problem, names, **kw)
     written = result.save(output, overwrite=overwrite, figures=not no_figures)
+    click.echo(result.to_markdown())
+    click.echo(f"{len(written)} file(s) written to {output}")
+
+
+def _campaign(bathy, vehicle, budget, sweep, names, kw, features, area, values, raster_crs,
+              launch, recover, recover_radius, avoid, avoid_buffer, candidates, campaign, output,
+              overwrite):
+    """``evaluate --campaign``: one dive of 2B against two dives of B."""
+    from ..errors import InputError
+    from ..evaluate.campaign import OUTPUTS, compare_one_and_two_dives
+    from ..evaluate.results import check_folder
+    from ..pipeline import build_problem, parse_point
+
+    if not campaign:
+        raise InputError("--launch-candidates applies with --campaign")
+    if sweep:
+        raise InputError("--campaign compares at one --budget; drop --budgets")
+    if launch is not None:
+        raise InputError("--campaign chooses the launches; give them as --launch-candidates")
+    from pathlib import Path
+
+    folder = Path(output)
+    check_folder(folder, [folder / n for n in OUTPUTS], overwrite, create=False)
+    problem = build_problem(bathy, vehicle, budget, features=features, area=area, values=values,
+                            crs=raster_crs, seed=kw["seed"], avoid=list(avoid) or None,
+                            avoid_buffer_m=avoid_buffer, recover_radius_m=recover_radius)
+    echo_warnings(problem.warnings)
+    cands = None
+    if candidates:
+        from ..campaign import read_points
+
+        cands = read_points(candidates, problem.bathymetry)
+    rec = None
+    if recover is not None:
+        rec = "launch" if recover.strip().lower() == "launch" else parse_point(
+            recover, problem.bathymetry, "--recover")
+    result = compare_one_and_two_dives(
+        problem, names, runs=kw["runs"], candidates=cands, recover=rec,
+        iterations=kw["iterations"], time_limit=kw["time_limit"], restarts=kw["restarts"],
+        seed=kw["seed"], params=kw["params"], n_fits=kw["n_fits"], n_centres=kw["eval_centres"],
+        progress=lambda line: click.echo(f"campaign {line} ...", err=True))
+    written = result.save(output, overwrite=overwrite)
     click.echo(result.to_markdown())
     click.echo(f"{len(written)} file(s) written to {output}")
