@@ -161,6 +161,8 @@ def _outputs(output, dives, prof, fmt, overwrite):
         raise InputError(f"{folder}: folder {parent} does not exist; create it first")
     name = formats.get(fmt).name if fmt else formats.get(prof.default_format).name
     ext = formats.get(name).extensions[0]
+    if ext == ".geojson":  # the plan has that name
+        ext = ".mission.geojson"
     paths = {"dives": [(folder / f"dive{k}.geojson", folder / f"dive{k}{ext}")
                        for k in range(1, dives + 1)],
              "map": folder / "campaign.png", "md": folder / "campaign.md",
@@ -189,10 +191,11 @@ def _write(camp, base, prof, folder, paths, fmt, vertical_mode, force, overwrite
 
     from ..campaign import campaign_metrics, table_markdown
 
+    created = not folder.exists()
     folder.mkdir(exist_ok=True)
     fits = held_out_fits(base, seed=seed)
     tmp = Path(tempfile.mkdtemp(prefix=".campaign-", dir=folder))
-    moves, dives = [], []
+    moves, dives, done = [], [], False
     try:
         for d, (plan_path, mission_path) in zip(camp.dives, paths["dives"]):
             plan = d.plan
@@ -270,6 +273,7 @@ def _write(camp, base, prof, folder, paths, fmt, vertical_mode, force, overwrite
                                         "pass --overwrite")
         for src, final in moves:
             os.replace(src, final)
+        done = True
     finally:
         for src, _ in moves:
             with contextlib.suppress(FileNotFoundError):
@@ -279,4 +283,7 @@ def _write(camp, base, prof, folder, paths, fmt, vertical_mode, force, overwrite
                 p.unlink()
         with contextlib.suppress(OSError):
             tmp.rmdir()
+        if created and not done:  # a folder this run made is not left behind empty
+            with contextlib.suppress(OSError):
+                folder.rmdir()
     return {"rows": rows, "dives": dives, "n_fits": fits.n_fits}
