@@ -14,6 +14,7 @@ On synthetic sites with known habitat (``auvmission.synthetic.make_site``), for 
 Writes ``benchmarks/results/campaign_labels.json`` (per seed and mean +- std).
 
     python benchmarks/bench_campaign_labels.py --seeds 10
+    python benchmarks/bench_campaign_labels.py --first-seed 10 --weight 5 -o /tmp/w5.json
 """
 
 from __future__ import annotations
@@ -88,6 +89,8 @@ def run_seed(seed, budget, planner, iterations, restarts, weight):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--first-seed", type=int, default=0,
+                    help="first site seed (tune on other seeds than those reported)")
     ap.add_argument("--budget", type=float, default=1000.0)
     ap.add_argument("--planner", default="rrt")
     ap.add_argument("--iterations", type=int, default=1000)
@@ -98,7 +101,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
     rows = []
-    for s in range(a.seeds):
+    for s in range(a.first_seed, a.first_seed + a.seeds):
         r = run_seed(s, a.budget, a.planner, a.iterations, a.restarts, a.weight)
         rows.append(r)
         print(f"seed {s}: without labels {r['without_labels']:.4f}, with labels "

@@ -104,17 +104,16 @@ def crs_option(func=None, *, flag: str = "--crs"):
     return deco(func) if func is not None else deco
 
 
-def field_options(func):
-    """``--launch``, ``--recover``, ``--recover-radius``, ``--avoid`` and ``--avoid-buffer``:
-    where the dive starts and ends, and what it must keep clear of (one definition for plan,
-    export and evaluate)."""
-    opts = [
-        click.option("--launch", default=None, metavar="LAT,LON|E,N",
-                     help="Where the dive starts: LAT,LON in degrees or E,N in the raster's CRS. "
-                     "Default: the informative start."),
-        click.option("--recover", default=None, metavar="LAT,LON|E,N|launch",
-                     help="Where the dive must end (within --recover-radius), or 'launch'. The "
-                     "whole track, the way back included, fits the budget."),
+def _apply(func, opts):
+    for opt in reversed(opts):
+        func = opt(func)
+    return func
+
+
+def _zone_options():
+    """``--recover-radius``, ``--avoid`` and ``--avoid-buffer`` (plan, export, evaluate and
+    campaign)."""
+    return [
         click.option("--recover-radius", type=float, default=None, metavar="M",
                      help="How near the recovery point the dive must end (m). Default: the "
                      "vehicle's waypoint tolerance."),
@@ -125,9 +124,21 @@ def field_options(func):
                      help="Clearance kept from the no-go zones (m). Default: the vehicle's "
                      "zone_buffer_m."),
     ]
-    for opt in reversed(opts):
-        func = opt(func)
-    return func
+
+
+def field_options(func):
+    """``--launch``, ``--recover``, ``--recover-radius``, ``--avoid`` and ``--avoid-buffer``:
+    where the dive starts and ends, and what it must keep clear of (one definition for plan,
+    export and evaluate)."""
+    return _apply(func, [
+        click.option("--launch", default=None, metavar="LAT,LON|E,N",
+                     help="Where the dive starts: LAT,LON in degrees or E,N in the raster's CRS. "
+                     "Default: the informative start."),
+        click.option("--recover", default=None, metavar="LAT,LON|E,N|launch",
+                     help="Where the dive must end (within --recover-radius), or 'launch'. The "
+                     "whole track, the way back included, fits the budget."),
+        *_zone_options(),
+    ])
 
 
 def planning_options(func):
@@ -155,15 +166,13 @@ def planning_options(func):
         click.option("--param", "params", multiple=True, metavar="KEY=VALUE",
                      help="Planner parameter, repeatable (e.g. --param k_nearest=30)."),
     ]
-    for opt in reversed(opts):
-        func = opt(func)
-    return func
+    return _apply(func, opts)
 
 
 def campaign_field_options(func):
     """:func:`field_options` for a campaign: ``--launch`` repeatable (one per dive, or one for
     all) and ``--recover launch`` meaning each dive's own launch."""
-    opts = [
+    return _apply(func, [
         click.option("--launch", "launch", multiple=True, metavar="LAT,LON|E,N",
                      help="Where a dive starts: LAT,LON in degrees or E,N in the raster's CRS. "
                      "Repeatable: one per dive, or one for all. Default: the informative "
@@ -171,16 +180,5 @@ def campaign_field_options(func):
         click.option("--recover", default=None, metavar="LAT,LON|E,N|launch",
                      help="Where every dive must end (within --recover-radius), or 'launch' "
                      "(each dive's own launch)."),
-        click.option("--recover-radius", type=float, default=None, metavar="M",
-                     help="How near the recovery point a dive must end (m). Default: the "
-                     "vehicle's waypoint tolerance."),
-        click.option("--avoid", multiple=True, metavar="ZONES",
-                     help="No-go zones: a GeoJSON file of polygons (lon/lat), or a "
-                     "QGroundControl .plan (its exclusion fence). Repeatable."),
-        click.option("--avoid-buffer", type=float, default=None, metavar="M",
-                     help="Clearance kept from the no-go zones (m). Default: the vehicle's "
-                     "zone_buffer_m."),
-    ]
-    for opt in reversed(opts):
-        func = opt(func)
-    return func
+        *_zone_options(),
+    ])
