@@ -33,8 +33,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import FeatureError, InputError, PlanningError
-from .metrics import path_points
+from . import formats
+from .errors import FeatureError, InputError, MissionFormatError, PlanningError
+from .heldout import summarise
+from .metrics import m_c, m_k, path_points
+from .pipeline import run_planner
+from .plan import SurveyPlan, is_survey_plan
 
 #: Default weight of the habitat model's uncertainty in the objective (see the module notes).
 DEFAULT_UNCERTAINTY_WEIGHT = 2.0
@@ -118,10 +122,6 @@ def read_track_lonlat(path) -> np.ndarray:
     registered format (COLA2 XML, MAVLink .waypoints, QGroundControl .plan, our CSV or GeoJSON)
     or a plain lat/lon CSV (a navigation log). Surface points a mission file has (MAVLink home)
     are part of its track."""
-    from . import formats
-    from .errors import MissionFormatError
-    from .plan import SurveyPlan, is_survey_plan
-
     p, text = _open_text(path, "--prior")
     if is_survey_plan(p):
         return SurveyPlan.load(p).lonlat()
@@ -258,7 +258,8 @@ def read_labels(path, bathymetry, features):
     features at the positions on the raster's valid cells and their classes."""
     ll, labels = read_latlon_csv(path, "--labels", label_column=True)
     x, y = bathymetry.lonlat_to_xy(ll[:, 0], ll[:, 1])
-    z = features.sample(np.asarray(x, dtype=float).reshape(-1), np.asarray(y, dtype=float).reshape(-1))
+    z = features.sample(np.asarray(x, dtype=float).reshape(-1),
+                        np.asarray(y, dtype=float).reshape(-1))
     ok = np.isfinite(z).all(axis=1)
     if not ok.any():
         raise InputError(f"--labels {path}: no position lies on the raster's valid cells; check "
@@ -332,8 +333,6 @@ def plan_campaign(base, n_dives: int, launches=None, candidates=None, recover=No
     ``centre_weights``: (K,) weights of the objective (:func:`uncertainty_weights`).
     ``progress``: called with a line of text before each dive's planning.
     """
-    from .pipeline import run_planner
-
     n_dives = int(n_dives)
     if n_dives < 1:
         raise InputError(f"--dives {n_dives}: give at least one dive")
@@ -399,9 +398,6 @@ def campaign_metrics(camp: Campaign, space, fits) -> list:
     each dive): in-sample M_K and M_C on ``space`` and held-out M_K and M_C (mean and std over
     ``fits``, a fitted :class:`~auvmission.heldout.HeldOutFits`) of the union of every sample
     collected so far, with the metres flown and the samples."""
-    from .heldout import summarise
-    from .metrics import m_c, m_k
-
     rows = []
     start = 0 if len(camp.prior) else 1
     flown = 0.0

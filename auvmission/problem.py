@@ -11,6 +11,7 @@ from .constraints import Constraints
 from .errors import InputError, PlanningError
 from .legs import sample_leg
 from .metrics import evaluate_path
+from .reward import farthest_first
 from .routing import Router
 
 #: Default expansion distance: budget / EXPANSION_BUDGET_DIVISOR, but at least
@@ -298,8 +299,6 @@ class SurveyProblem:
     def prior_centre_distances(self, centres=None) -> np.ndarray:
         """(K,) distance of each k-means centre (default the space's) to the nearest feature
         already collected: the floor every path's M_K terms start from (inf when none)."""
-        from .reward import farthest_first
-
         c = np.asarray(self.space.centres_w_ if centres is None else centres, dtype=float)
         return farthest_first(c, self.collected_w)
 
@@ -313,8 +312,6 @@ class SurveyProblem:
         """The planners' objective for a path's whitened features ``z_w``: the weighted sum over
         the centres of their distance to the nearest of ``z_w`` and of the features collected
         before (M_K itself with no weights and nothing collected; lower is better)."""
-        from .reward import farthest_first
-
         d = np.minimum(farthest_first(self.space.centres_w_, z_w), self.prior_centre_distances())
         return float(d @ self.centre_weight_vector())
 

@@ -115,7 +115,7 @@ def test_launch_per_dive_and_candidates(sites):
 
 @pytest.fixture(scope="module")
 def flown(sites, tmp_path_factory):
-    """One dive of the campaign on the Duxbury-like synthetic site written in every format."""
+    """One dive over a synthetic site, written in every format a prior track may come in."""
     site, base = sites[2]
     d = plan_campaign(base, 1, planner="templates", iterations=80, restarts=1, seed=2).dives[0]
     folder = tmp_path_factory.mktemp("tracks")
@@ -143,7 +143,6 @@ def flown(sites, tmp_path_factory):
 def test_prior_tracks_of_every_format_are_read(flown, kind):
     base, d, files = flown
     ll = read_track_lonlat(files[kind])
-    want = d.plan.lonlat()
     # every vertex of the plan is a vertex of the track read back (within a metre; a mission
     # may split legs)
     x, y = base.bathymetry.lonlat_to_xy(ll[:, 0], ll[:, 1])
@@ -156,7 +155,6 @@ def test_prior_tracks_of_every_format_are_read(flown, kind):
     zw = base.space.transform(z)
     # the track's samples are the dive's features
     assert farthest_first(base.space.transform(d.features), zw).max() < 0.5
-    assert len(want) >= 2
 
 
 def test_prior_errors_are_one_line(flown, tmp_path):
@@ -189,7 +187,8 @@ def test_points_from_csv_and_geojson(flown, tmp_path):
     import json
 
     g.write_text(json.dumps({"type": "FeatureCollection", "features": [
-        {"type": "Feature", "properties": {}, "geometry": {"type": "Point", "coordinates": [lo, la]}}
+        {"type": "Feature", "properties": {},
+         "geometry": {"type": "Point", "coordinates": [lo, la]}}
         for lo, la in ll]}))
     for f in (c, g):
         np.testing.assert_allclose(read_points(f, base.bathymetry), d.result.path[:3], atol=1e-3)

@@ -111,8 +111,8 @@ def campaign(bathy, vehicle, dives, budget, launch, recover, recover_radius, avo
     if recover is not None:
         rec = "launch" if recover.strip().lower() == "launch" else parse_point(recover, b,
                                                                               "--recover")
-    from ..campaign import (campaign_metrics, prior_features, read_labels, table_markdown,
-                            uncertainty_weights, HabitatModel)
+    from ..campaign import (HabitatModel, prior_features, read_labels, table_markdown,
+                            uncertainty_weights)
 
     z_prior = prior_features(prior, b, base.features, base.sample_spacing_m,
                              warn=lambda w: echo_warnings([w])) if prior else None

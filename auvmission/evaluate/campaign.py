@@ -23,7 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..campaign import plan_campaign
 from ..errors import PlanningError
+from ..heldout import held_out_fits, summarise
+from ..io import atomic_write, jsonable
+from ..metrics import m_c, m_k
+from .results import check_folder
 
 #: Rows of the comparison table: (key, label, digits).
 ROWS = (("m_k_held_out", "M_K held-out", 3), ("m_c_held_out", "M_C held-out", 3),
@@ -49,9 +54,6 @@ def default_candidates(problem) -> np.ndarray:
 
 
 def _scores(problem, fits, z, length_m):
-    from ..heldout import summarise
-    from ..metrics import m_c, m_k
-
     held = summarise(fits.score_features(z))
     sp = problem.space
     z_w = sp.transform(z)
@@ -91,17 +93,12 @@ class CampaignComparison:
         return "\n".join(lines) + "\n"
 
     def to_json(self) -> dict:
-        from ..io import jsonable
-
         summary = {p: {arm: {key: dict(zip(("mean", "std"), self.stats(p, arm, key)))
                              for key, _, _ in ROWS} for arm, _ in ARMS} for p in self.runs}
         return jsonable({"budget_m": self.budget_m, "candidates": self.candidates,
                          "settings": self.settings, "summary": summary, "runs": self.runs})
 
     def save(self, folder, overwrite: bool = False) -> list:
-        from ..io import atomic_write
-        from .results import check_folder
-
         folder = Path(folder)
         check_folder(folder, [folder / n for n in OUTPUTS], overwrite)
         with atomic_write(folder / "campaign.json", overwrite) as fh:
@@ -119,9 +116,6 @@ def compare_one_and_two_dives(problem, planners, runs: int = 10, candidates=None
     over ``runs`` seeds (module notes). ``candidates``: (n, 2) launch points (default
     :func:`default_candidates`); ``recover``: None, a point or ``"launch"``; ``params``:
     planner name -> its parameters; ``progress``: called with a line of text per run."""
-    from ..campaign import plan_campaign
-    from ..heldout import held_out_fits
-
     cands = default_candidates(problem) if candidates is None else \
         np.asarray(candidates, dtype=float).reshape(-1, 2)
     b = float(problem.budget_m)
