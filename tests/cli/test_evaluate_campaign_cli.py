@@ -24,7 +24,9 @@ def test_default_candidates_are_flyable_launches():
 
 def test_one_dive_of_2b_against_two_of_b_over_seeds():
     problem = build_problem(CROP, "sparus2", 400)
-    res = compare_one_and_two_dives(problem, ["rrt"], runs=2, iterations=40, restarts=1)
+    cands = default_candidates(problem)[:2]
+    res = compare_one_and_two_dives(problem, ["rrt"], runs=2, candidates=cands, iterations=40,
+                                    restarts=1)
     for r in res.runs["rrt"]:
         assert r["one"]["length_m"] <= 800 + 1e-6 and r["two"]["length_m"] <= 800 + 1e-6
         assert len(r["one"]["launch_candidates"]) == 1
