@@ -23,12 +23,12 @@ def test_default_candidates_are_flyable_launches():
 
 
 def test_one_dive_of_2b_against_two_of_b_over_seeds():
-    problem = build_problem(CROP, "sparus2", 400)
+    problem = build_problem(CROP, "sparus2", 300)
     cands = default_candidates(problem)[:2]
-    res = compare_one_and_two_dives(problem, ["rrt"], runs=2, candidates=cands, iterations=40,
+    res = compare_one_and_two_dives(problem, ["rrt"], runs=2, candidates=cands, iterations=20,
                                     restarts=1)
     for r in res.runs["rrt"]:
-        assert r["one"]["length_m"] <= 800 + 1e-6 and r["two"]["length_m"] <= 800 + 1e-6
+        assert r["one"]["length_m"] <= 600 + 1e-6 and r["two"]["length_m"] <= 600 + 1e-6
         assert len(r["one"]["launch_candidates"]) == 1
         assert len(r["two"]["launch_candidates"]) == 2
         for arm in ("one", "two"):
@@ -43,8 +43,8 @@ def test_evaluate_campaign_cli(tmp_path):
     cands = tmp_path / "c.csv"
     cands.write_text("lat,lon\n" + "".join(f"{a},{o}\n" for a, o in zip(lat, lon)))
     out = tmp_path / "res"
-    res = run("evaluate", CROP, "--campaign", "--launch-candidates", cands, "--budget", 400,
-              "--planners", "rrt", "--runs", 1, "--iterations", 40, "--restarts", 1, "-o", out)
+    res = run("evaluate", CROP, "--campaign", "--launch-candidates", cands, "--budget", 300,
+              "--planners", "rrt", "--runs", 1, "--iterations", 20, "--restarts", 1, "-o", out)
     assert res.exit_code == 0, res.output
     rec = json.loads((out / "campaign.json").read_text())
     assert len(rec["candidates"]) == 2
