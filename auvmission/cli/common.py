@@ -104,17 +104,16 @@ def crs_option(func=None, *, flag: str = "--crs"):
     return deco(func) if func is not None else deco
 
 
-def field_options(func):
-    """``--launch``, ``--recover``, ``--recover-radius``, ``--avoid`` and ``--avoid-buffer``:
-    where the dive starts and ends, and what it must keep clear of (one definition for plan,
-    export and evaluate)."""
-    opts = [
-        click.option("--launch", default=None, metavar="LAT,LON|E,N",
-                     help="Where the dive starts: LAT,LON in degrees or E,N in the raster's CRS. "
-                     "Default: the informative start."),
-        click.option("--recover", default=None, metavar="LAT,LON|E,N|launch",
-                     help="Where the dive must end (within --recover-radius), or 'launch'. The "
-                     "whole track, the way back included, fits the budget."),
+def _apply(func, opts):
+    for opt in reversed(opts):
+        func = opt(func)
+    return func
+
+
+def _zone_options():
+    """``--recover-radius``, ``--avoid`` and ``--avoid-buffer`` (plan, export, evaluate and
+    campaign)."""
+    return [
         click.option("--recover-radius", type=float, default=None, metavar="M",
                      help="How near the recovery point the dive must end (m). Default: the "
                      "vehicle's waypoint tolerance."),
@@ -125,6 +124,61 @@ def field_options(func):
                      help="Clearance kept from the no-go zones (m). Default: the vehicle's "
                      "zone_buffer_m."),
     ]
-    for opt in reversed(opts):
-        func = opt(func)
-    return func
+
+
+def field_options(func):
+    """``--launch``, ``--recover``, ``--recover-radius``, ``--avoid`` and ``--avoid-buffer``:
+    where the dive starts and ends, and what it must keep clear of (one definition for plan,
+    export and evaluate)."""
+    return _apply(func, [
+        click.option("--launch", default=None, metavar="LAT,LON|E,N",
+                     help="Where the dive starts: LAT,LON in degrees or E,N in the raster's CRS. "
+                     "Default: the informative start."),
+        click.option("--recover", default=None, metavar="LAT,LON|E,N|launch",
+                     help="Where the dive must end (within --recover-radius), or 'launch'. The "
+                     "whole track, the way back included, fits the budget."),
+        *_zone_options(),
+    ])
+
+
+def planning_options(func):
+    """``--planner``, ``--features``, ``--iterations``, ``--time-limit``, ``--restarts``,
+    ``--expansion``, ``--seed`` and ``--param``: how each plan is made, as ``plan`` takes
+    them (for the commands that plan several dives)."""
+    opts = [
+        click.option("--planner", default="rrt", show_default=True,
+                     help="rrt, mcts, templates, transect or tsp."),
+        click.option("--features", "features", default="geometric", show_default=True,
+                     help="'geometric' (slope, aspect, TRI, depth), 'encoded' (an autoencoder "
+                     "trained on this site) or a feature raster from `auvmission features`."),
+        click.option("--iterations", type=int, default=None,
+                     help="Iterations per start (templates: candidates). Default: the "
+                     "planner's own (10000; templates 1000) unless --time-limit is given."),
+        click.option("--time-limit", type=float, default=None,
+                     help="Seconds of planning per dive, shared by the restarts (anytime)."),
+        click.option("--restarts", type=int, default=3, show_default=True,
+                     help="Independent starts per dive; the best by the objective is kept."),
+        click.option("--expansion", type=float, default=None,
+                     help="Expansion distance (m). Default: budget/25, at least 4 cells, at "
+                     "most the vehicle's longest leg."),
+        click.option("--seed", type=int, default=0, show_default=True,
+                     help="Seed of every random choice (dive k plans with seed + k - 1)."),
+        click.option("--param", "params", multiple=True, metavar="KEY=VALUE",
+                     help="Planner parameter, repeatable (e.g. --param k_nearest=30)."),
+    ]
+    return _apply(func, opts)
+
+
+def campaign_field_options(func):
+    """:func:`field_options` for a campaign: ``--launch`` repeatable (one per dive, or one for
+    all) and ``--recover launch`` meaning each dive's own launch."""
+    return _apply(func, [
+        click.option("--launch", "launch", multiple=True, metavar="LAT,LON|E,N",
+                     help="Where a dive starts: LAT,LON in degrees or E,N in the raster's CRS. "
+                     "Repeatable: one per dive, or one for all. Default: the informative "
+                     "start of each dive."),
+        click.option("--recover", default=None, metavar="LAT,LON|E,N|launch",
+                     help="Where every dive must end (within --recover-radius), or 'launch' "
+                     "(each dive's own launch)."),
+        *_zone_options(),
+    ])

@@ -19,6 +19,7 @@ COMMANDS = [
     ("upload", "upload"),
     ("download", "download"),
     ("evaluate", "evaluate"),
+    ("campaign", "campaign"),
     ("plot", "plot"),
 ]
 
