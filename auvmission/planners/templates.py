@@ -444,9 +444,9 @@ class TemplatePlacement(Planner):
 
     @staticmethod
     def _fly(problem, routes, template):
-        """The template with its checked transit from the launch in front (and, with a recovery
-        point, only if the estimated way back still fits the budget): (path, legs of transit),
-        or (None, 0) with the reason counted."""
+        """The template with its checked transit from the launch in front, only if the two fit
+        the budget (and, with a recovery point, the estimated way back too): (path, legs of
+        transit), or (None, 0) with the reason counted."""
         if routes is None:
             return template, 0
         cons = problem.constraints
@@ -457,8 +457,13 @@ class TemplatePlacement(Planner):
                 cons.count(["no_way_back"])
                 return None, 0
             path, n_in = np.vstack([lead[:-1], template]), len(lead) - 1
+        flown = float(np.hypot(*np.diff(path, axis=0).T).sum())
+        if flown > problem.budget_m:
+            # the room was estimated through the template's centre; its first corner may be
+            # farther from the launch
+            cons.count(["over_budget"])
+            return None, 0
         if problem.recover is not None:
-            flown = float(np.hypot(*np.diff(path, axis=0).T).sum())
             if flown + float(routes.to_go(path[-1:])[0]) > problem.budget_m:
                 cons.count(["no_way_back"])
                 return None, 0

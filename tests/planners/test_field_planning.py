@@ -76,6 +76,25 @@ def test_launch_recovery_and_zone_hold(problem, zone, launch, name, seed):
     assert track.distance(zone) >= v.zone_buffer_m - 1e-6
 
 
+@pytest.mark.parametrize("seed", [3, 4, 5])
+@pytest.mark.parametrize("name", planner_names())
+def test_launch_without_recovery_fits_the_budget(crop_path, name, seed):
+    """A launch and no recovery point: the transit to the survey counts against the budget
+    (templates once overran it by the distance from a template's centre to its first corner)."""
+    import rasterio
+
+    with rasterio.open(crop_path) as ds:
+        b = ds.bounds
+    launch = f"{(b.left + b.right) / 2 - 200:.1f},{(b.bottom + b.top) / 2 + 150:.1f}"
+    budget = 600.0
+    problem = build_problem(crop_path, "sparus2", budget, launch=launch)
+    res = get_planner(name).plan(problem, Termination(max_iterations=ITER[name],
+                                                      time_limit_s=30), seed=seed)
+    np.testing.assert_allclose(res.path[0], problem.start)
+    assert res.length_m <= budget + 1e-6
+    assert problem.constraints.path_valid(res.path)[0]
+
+
 def run_planner_like(problem, res):
     """The SurveyPlan ``run_planner`` makes of a result."""
     from auvmission.plan import SurveyPlan
