@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q "$(TORCH_SPEC)"
-	$(PIP) install -q -e ".[learned,test]"
+	$(PIP) install -q -e ".[learned,test,distributed]"
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -1,3 +1,4 @@
 from .cli.main import cli
 
-cli(prog_name="auvmission")
+if __name__ == "__main__":  # not when a worker process imports the main module
+    cli(prog_name="auvmission")

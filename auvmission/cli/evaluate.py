@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import click
 
 from .common import (
@@ -50,7 +52,7 @@ def _numbers(text, flag, kind=float, example="1000,2500,5000,10000"):
 
 
 @click.command("evaluate", cls=PlannerCommand)
-@click.argument("bathy", type=click.Path(dir_okay=False))
+@click.argument("bathy", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @vehicle_option()
 @click.option("--budget", type=float, default=None,
               help="Distance budget of every path in metres (required unless --budgets).")
@@ -74,8 +76,16 @@ def _numbers(text, flag, kind=float, example="1000,2500,5000,10000"):
               help="Starts per run; the best by M_K is kept (the paper uses 3).")
 @click.option("--transects", type=int, default=100, show_default=True,
               help="Random straight transects of the budget's length averaged into L_B.")
-@click.option("--jobs", type=int, default=None,
-              help="Worker processes. Default: one per CPU core.")
+@click.option("--jobs", "--workers", "jobs", type=int, default=None,
+              help="Worker processes of the local pool or of the Dask LocalCluster "
+              "(--scheduler dask). Default: one per CPU core.")
+@click.option("--scheduler", default="local", show_default=True, metavar="SPEC",
+              help="Where the tasks run: 'local' (a process pool), 'dask' (a Dask LocalCluster on "
+              "this machine) or the address of a running Dask scheduler, e.g. "
+              "tcp://10.0.0.5:8786 (needs the extra auvmission[distributed]).")
+@click.option("--resume", is_flag=True, default=False,
+              help="Finish an interrupted evaluation into the same -o folder: the tasks recorded "
+              "in its tasks.json are not run again (failed ones are).")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed of the feature space and of every run.")
 @click.option("--param", "params", multiple=True, metavar="PLANNER.KEY=VALUE",
@@ -96,52 +106,93 @@ def _numbers(text, flag, kind=float, example="1000,2500,5000,10000"):
 @overwrite_option
 @handle_errors
 def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat, iterations,
-             time_limit, restarts, transects, jobs, seed, params, eval_centres, eval_fits, k_sweep,
-             output, no_figures, launch, recover, recover_radius, avoid, avoid_buffer, area,
-             values, raster_crs, overwrite):
+             time_limit, restarts, transects, jobs, scheduler, resume, seed, params, eval_centres,
+             eval_fits, k_sweep, output, no_figures, launch, recover, recover_radius, avoid,
+             avoid_buffer, area, values, raster_crs, overwrite):
     """Run every planner --runs times over BATHY and compare them with the mean of --transects
     random transects (L_B): writes results.json, results.md and the figures into -o FOLDER, and
-    prints the tables.
+    prints the tables. With several BATHY files: every site at every budget (--budget or
+    --budgets) in one run, one results.json and one results.md with the tables of each site and
+    budget (no figures).
+
+    Every finished task is recorded in FOLDER/tasks.json as it finishes; after an interruption,
+    the same command with --resume runs only the rest.
 
     Two tables: held-out (every path scored on --eval-fits feature-space fits the planners never
     saw: M_K, M_C and M_K / L_B, with a K sweep) and in-sample (the planners' own feature space:
     M_PD, M_K, M_C, D and M_H, as the paper's Tables 1 and 2). Quote the held-out numbers."""
     from ..errors import AuvMissionError, InputError
-    from ..evaluate import ProblemSpec, budget_sweep, check_results_folder, with_budget
+    from ..evaluate import (
+        JOURNAL,
+        Journal,
+        ProblemSpec,
+        budget_sweep,
+        check_results_folder,
+        check_scheduler,
+        evaluate_site_list,
+        make_scheduler,
+        with_budget,
+    )
     from ..evaluate import evaluate as run_evaluation
     from ..heldout import HeldOutFits
 
     names = [p.strip() for p in planners.split(",") if p.strip()]
     if not names:
         raise InputError("--planners: give at least one planner, e.g. rrt,mcts")
+    sites = list(dict.fromkeys(bathy))
+    several = len(sites) > 1
     sweep = budgets is not None
     if not sweep and budget is None:
         raise InputError("give --budget METRES (or --budgets B1,B2,... for the budget study)")
     blist = _numbers(budgets, "--budgets") if sweep else None
+    scheduler = check_scheduler(scheduler)
+    make_scheduler(scheduler, jobs)  # checks --jobs, and that Dask is installed, before any work
+    if "://" in scheduler and jobs is not None:
+        echo_warnings([f"--jobs is not used with --scheduler {scheduler}: the cluster's workers "
+                       "run the tasks"])
     kw = dict(runs=runs, iterations=iterations, time_limit=time_limit, restarts=restarts,
               n_transects=transects, seed=seed, jobs=jobs, progress=True,
               params=_planner_params(params, names), n_fits=eval_fits, eval_centres=eval_centres,
-              k_sweep=_numbers(k_sweep, "--k-sweep", int, "5,10,20"))
+              k_sweep=_numbers(k_sweep, "--k-sweep", int, "5,10,20"), scheduler=scheduler)
     HeldOutFits(n_fits=eval_fits, n_centres=eval_centres, k_sweep=tuple(kw["k_sweep"]))  # checks
-    check_results_folder(output, overwrite, sweep=sweep)
-    spec = ProblemSpec(bathy=bathy, vehicle=vehicle, budget_m=budget or max(blist or [1.0]),
-                       features=features, habitat=habitat, area=area, values=values,
-                       crs=raster_crs, seed=seed, launch=launch, recover=recover,
-                       recover_radius_m=recover_radius, avoid=list(avoid) or None,
-                       avoid_buffer_m=avoid_buffer)
-    problem = spec.build()  # at the largest budget of a sweep
-    if sweep:
+    folder = check_results_folder(output, overwrite or resume, sweep=sweep and not several)
+    journal_path = folder / JOURNAL
+    if journal_path.exists() and not (resume or overwrite):
+        raise InputError(f"{journal_path}: the tasks of an earlier evaluation are there; pass "
+                         "--resume to finish it or --overwrite to start again")
+    replace = overwrite or resume
+    specs = [ProblemSpec(bathy=b, vehicle=vehicle, budget_m=budget or max(blist or [1.0]),
+                         features=features, habitat=habitat, area=area, values=values,
+                         crs=raster_crs, seed=seed, launch=launch, recover=recover,
+                         recover_radius_m=recover_radius, avoid=list(avoid) or None,
+                         avoid_buffer_m=avoid_buffer) for b in sites]
+    problems = [spec.build() for spec in specs]  # at the largest budget of a sweep
+    for b, problem in zip(sites, problems):
         warnings = []
-        for b in blist:
+        for bud in (blist or [problem.budget_m]):
             try:
-                warnings += [f"at {b:g} m: {w}" for w in with_budget(problem, b).warnings]
+                warnings += [w if not (sweep or several) else f"{b} at {bud:g} m: {w}"
+                             for w in with_budget(problem, bud).warnings]
             except AuvMissionError:
-                pass  # the sweep records why this budget cannot be evaluated
+                pass  # the evaluation records why this budget cannot be evaluated
         echo_warnings(warnings)
-        result = budget_sweep(problem, names, budgets=blist, **kw)
-    else:
-        echo_warnings(problem.warnings)
-        result = run_evaluation(problem, names, **kw)
-    written = result.save(output, overwrite=overwrite, figures=not no_figures)
+    folder.mkdir(exist_ok=True)
+    journal = Journal(journal_path, resume=resume)
+    journal.write()
+    try:
+        if several:
+            result = evaluate_site_list(problems, names, blist or [budget], journal=journal, **kw)
+        elif sweep:
+            result = budget_sweep(problems[0], names, budgets=blist, journal=journal, **kw)
+        else:
+            result = run_evaluation(problems[0], names, journal=journal, **kw)
+    except KeyboardInterrupt:
+        click.echo(f"interrupted: {len(journal.entries)} finished task(s) kept in {journal_path}; "
+                   "run the same command with --resume to finish", err=True)
+        sys.exit(130)
+    if journal.resumed:
+        click.echo(f"{journal.resumed} task(s) taken from {journal_path}", err=True)
+    written = result.save(output, overwrite=replace) if several else \
+        result.save(output, overwrite=replace, figures=not no_figures)
     click.echo(result.to_markdown())
-    click.echo(f"{len(written)} file(s) written to {output}")
+    click.echo(f"{len(written)} file(s) written to {output} (and the task records, {JOURNAL})")

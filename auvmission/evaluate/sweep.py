@@ -1,4 +1,4 @@
-"""The paper's distance-budget study: :func:`~.runner.evaluate` at several budgets, and M_K and
+"""The paper's distance-budget study: the evaluation at several budgets, and M_K and
 M_C plotted against the budget. Features, feature space, constraints and the held-out fits are
 computed once and shared by every budget."""
 
@@ -10,19 +10,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .. import __version__, plot
-from ..errors import AuvMissionError, InputError
-from ..heldout import DEFAULT_K, DEFAULT_K_SWEEP, MIN_FITS, held_out_fits
+from ..errors import InputError
 from ..io import atomic_write, jsonable
 from .records import BASELINE
 from .results import HELD_OUT_ROWS, TABLE_ROWS, check_folder, markdown_table
 from .runner import (
     PAPER_BUDGETS,
     ProblemSpec,
-    as_problem,
     check_planners,
-    evaluate,
+    evaluate_sites,
     machine_info,
-    with_budget,
 )
 
 
@@ -132,9 +129,10 @@ class BudgetSweepResult:
 
 
 def budget_sweep(spec, planners, budgets=PAPER_BUDGETS, **kwargs) -> BudgetSweepResult:
-    """:func:`evaluate` at each budget (the paper's budget study). ``spec``: a ProblemSpec or a
-    SurveyProblem. A budget whose problem cannot be built (e.g. shorter than one expansion) is
-    recorded and skipped; ``kwargs`` go to :func:`evaluate`."""
+    """:func:`evaluate` at each budget (the paper's budget study), every budget's tasks on one
+    scheduler. ``spec``: a ProblemSpec or a SurveyProblem. A budget whose problem cannot be built
+    (e.g. shorter than one expansion) is recorded and skipped; ``kwargs`` go to
+    :func:`~.runner.evaluate_sites`."""
     try:
         budgets = sorted({float(b) for b in budgets})
     except (TypeError, ValueError):
@@ -143,18 +141,6 @@ def budget_sweep(spec, planners, budgets=PAPER_BUDGETS, **kwargs) -> BudgetSweep
         raise InputError("budgets must be positive distances in metres")
     planners, _ = check_planners(planners, kwargs.get("params"))
     expansion = spec.expansion_m if isinstance(spec, ProblemSpec) else None
-    base = spec.build(budget_m=max(budgets)) if isinstance(spec, ProblemSpec) else as_problem(spec)
-    if kwargs.get("held_out", True) is True:
-        kwargs["held_out"] = held_out_fits(
-            base, seed=kwargs.get("seed", 0), n_fits=kwargs.pop("n_fits", MIN_FITS),
-            n_centres=kwargs.pop("eval_centres", DEFAULT_K),
-            k_sweep=kwargs.pop("k_sweep", DEFAULT_K_SWEEP))
-    results, errors = {}, {}
-    for b in budgets:
-        try:
-            prob = with_budget(base, b, expansion)
-        except AuvMissionError as exc:
-            errors[b] = str(exc)
-            continue
-        results[b] = evaluate(prob, planners, **kwargs)
-    return BudgetSweepResult(budgets=budgets, results=results, errors=errors, planners=planners)
+    results, errors = evaluate_sites([spec], planners, budgets, expansion_m=expansion, **kwargs)
+    return BudgetSweepResult(budgets=budgets, results={b: r for (_, b), r in results.items()},
+                             errors={b: e for (_, b), e in errors.items()}, planners=planners)
