@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 
 import click
@@ -176,19 +177,25 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
             except AuvMissionError:
                 pass  # the evaluation records why this budget cannot be evaluated
         echo_warnings(warnings)
-    folder.mkdir(exist_ok=True)
-    journal = Journal(journal_path, resume=resume)
-    journal.write()
     try:
-        if several:
-            result = evaluate_site_list(problems, names, blist or [budget], journal=journal, **kw)
-        elif sweep:
-            result = budget_sweep(problems[0], names, budgets=blist, journal=journal, **kw)
-        else:
-            result = run_evaluation(problems[0], names, journal=journal, **kw)
+        with make_scheduler(scheduler, jobs) as sch:  # a cluster started or reached here, once
+            folder.mkdir(exist_ok=True)
+            journal = Journal(journal_path, resume=resume)
+            journal.write()
+            kw["scheduler"] = sch
+            if several:
+                result = evaluate_site_list(problems, names, blist or [budget], journal=journal,
+                                            **kw)
+            elif sweep:
+                result = budget_sweep(problems[0], names, budgets=blist, journal=journal, **kw)
+            else:
+                result = run_evaluation(problems[0], names, journal=journal, **kw)
     except KeyboardInterrupt:
-        click.echo(f"interrupted: {len(journal.entries)} finished task(s) kept in {journal_path}; "
-                   "run the same command with --resume to finish", err=True)
+        if not journal_path.exists():
+            raise
+        n = len(json.loads(journal_path.read_text()).get("tasks") or {})
+        click.echo(f"interrupted: {n} finished task(s) kept in {journal_path}; run the same "
+                   "command with --resume to finish", err=True)
         sys.exit(130)
     if journal.resumed:
         click.echo(f"{journal.resumed} task(s) taken from {journal_path}", err=True)

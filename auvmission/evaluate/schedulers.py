@@ -179,14 +179,15 @@ class DaskScheduler:
     """A Dask cluster: a LocalCluster of ``jobs`` processes (``spec`` "dask") or the running
     cluster whose scheduler is at ``spec``."""
 
-    def __init__(self, spec: str = "dask", jobs: int | None = None, timeout_s: float = 30.0):
+    def __init__(self, spec: str = "dask", jobs: int | None = None,
+                 timeout_s: float | None = None):
         self.spec = check_scheduler(spec)
         if self.spec == "local":
             raise InputError("DaskScheduler needs 'dask' or a scheduler address")
         self.jobs = (os.cpu_count() or 1) if jobs is None else int(jobs)
         if self.jobs < 1:
             raise InputError("--jobs must be at least 1")
-        self.timeout_s = float(timeout_s)
+        self.timeout_s = timeout_s  # None: Dask's distributed.comm.timeouts.connect
         self.name = "dask" if self.spec == "dask" else self.spec
         self.client = None
         self.cluster = None
@@ -195,8 +196,12 @@ class DaskScheduler:
         _import_distributed()
         import logging
 
+        import dask
+        from dask.utils import parse_timedelta
         from distributed import Client, LocalCluster
 
+        if self.timeout_s is None:
+            self.timeout_s = parse_timedelta(dask.config.get("distributed.comm.timeouts.connect"))
         if self.spec == "dask":
             self.cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
                                         dashboard_address=":0", silence_logs=logging.ERROR)
@@ -264,8 +269,24 @@ class DaskScheduler:
             client.cancel(list(scattered.values()), force=True)
 
 
+class _Borrowed:
+    """A scheduler someone else entered and will close: used as it is, left open."""
+
+    def __init__(self, scheduler):
+        self.scheduler = scheduler
+
+    def __enter__(self):
+        return self.scheduler
+
+    def __exit__(self, *exc):
+        return False
+
+
 def make_scheduler(spec="local", jobs: int | None = None):
-    """The scheduler for ``--scheduler SPEC``; use it as a context manager."""
+    """The scheduler for ``--scheduler SPEC``; use it as a context manager. ``spec`` may also be
+    a scheduler already entered (e.g. one cluster for several evaluations): it is not closed."""
+    if isinstance(spec, (LocalScheduler, DaskScheduler)):
+        return _Borrowed(spec)
     s = check_scheduler(spec)
     if s == "local":
         return LocalScheduler(jobs)
