@@ -58,3 +58,7 @@ class ValidationFailed(AuvMissionError):
     def __init__(self, message: str, report=None):
         super().__init__(message)
         self.report = report
+
+
+class SchedulerError(AuvMissionError, RuntimeError):
+    """A Dask scheduler that cannot be reached, has no workers or went away."""

@@ -13,7 +13,7 @@ import pytest
 distributed = pytest.importorskip("distributed")
 
 from auvmission import evaluate as ev  # noqa: E402
-from auvmission.errors import InputError, MissingDependencyError  # noqa: E402
+from auvmission.errors import InputError, MissingDependencyError, SchedulerError  # noqa: E402
 from auvmission.evaluate.journal import Journal  # noqa: E402
 from auvmission.evaluate.schedulers import DaskScheduler  # noqa: E402
 from auvmission.planners import base  # noqa: E402
@@ -216,6 +216,25 @@ def test_ctrl_c_cancels_the_tasks_and_keeps_what_finished(problem, address, clus
     assert set(cluster.scheduler.clients) == clients  # the evaluation's client is closed
 
 
+def test_ctrl_c_on_the_local_pool_stops_its_workers(problem, tmp_path):
+    import multiprocessing
+
+    journal = StopAfterFirst(tmp_path / "tasks.json")
+    others = set(multiprocessing.active_children())  # e.g. the Dask workers of this module
+
+    def pool_processes():
+        return set(multiprocessing.active_children()) - others
+
+    with pytest.raises(KeyboardInterrupt):
+        ev.evaluate(problem, ["rrt", "mcts"], jobs=2, journal=journal,
+                    **dict(FAST, runs=3, iterations=60))
+    assert len(json.loads((tmp_path / "tasks.json").read_text())["tasks"]) == 1
+    deadline = time.monotonic() + 30
+    while pool_processes() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not pool_processes()  # the pool's workers were stopped, not left running
+
+
 def test_resume_skips_finished_tasks_and_gives_the_same_results(problem, synthetic, tmp_path):
     kw = dict(FAST, params=TEMPLATES, jobs=1, held_out=False)
     path = tmp_path / "tasks.json"
@@ -244,9 +263,16 @@ def test_scheduler_specs():
     assert ev.check_scheduler("tcp://10.0.0.5:8786") == "tcp://10.0.0.5:8786"
     with pytest.raises(InputError, match="tcp://"):
         ev.check_scheduler("cluster9")
-    with pytest.raises(InputError, match="cannot reach a Dask scheduler"):
+    with pytest.raises(SchedulerError, match="cannot reach a Dask scheduler"):
         with DaskScheduler("tcp://127.0.0.1:9", timeout_s=2.0):
             pass
+    empty = distributed.LocalCluster(n_workers=0, processes=False, dashboard_address=":0")
+    try:
+        with pytest.raises(SchedulerError, match="no worker joined"):
+            with DaskScheduler(empty.scheduler_address, timeout_s=1.0):
+                pass
+    finally:
+        empty.close()
 
 
 def test_missing_dask_is_one_clear_error(monkeypatch, problem):

@@ -112,16 +112,16 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
              avoid_buffer, area, values, raster_crs, overwrite):
     """Run every planner --runs times over BATHY and compare them with the mean of --transects
     random transects (L_B): writes results.json, results.md and the figures into -o FOLDER, and
-    prints the tables. With several BATHY files: every site at every budget (--budget or
-    --budgets) in one run, one results.json and one results.md with the tables of each site and
-    budget (no figures).
-
-    Every finished task is recorded in FOLDER/tasks.json as it finishes; after an interruption,
-    the same command with --resume runs only the rest.
+    prints the tables.
 
     Two tables: held-out (every path scored on --eval-fits feature-space fits the planners never
     saw: M_K, M_C and M_K / L_B, with a K sweep) and in-sample (the planners' own feature space:
-    M_PD, M_K, M_C, D and M_H, as the paper's Tables 1 and 2). Quote the held-out numbers."""
+    M_PD, M_K, M_C, D and M_H, as the paper's Tables 1 and 2). Quote the held-out numbers.
+
+    With several BATHY files: every site at every budget (--budget or --budgets) in one run, one
+    results.json and one results.md with the tables of each site and budget (no figures).
+    Every finished task is recorded in FOLDER/tasks.json as it finishes; after an interruption,
+    the same command with --resume runs only the rest."""
     from ..errors import AuvMissionError, InputError
     from ..evaluate import (
         JOURNAL,

@@ -28,7 +28,7 @@ import pickle
 import re
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
-from ..errors import InputError, MissingDependencyError
+from ..errors import InputError, MissingDependencyError, SchedulerError
 from .tasks import _mp_context, lost, run_task, with_budget
 
 #: How to get the Dask extra.
@@ -47,6 +47,10 @@ def check_scheduler(spec) -> str:
         return s
     raise InputError(f"--scheduler {spec!r}: give 'local', 'dask' or the address of a running "
                      "Dask scheduler, e.g. tcp://10.0.0.5:8786")
+
+
+def _text(exc) -> str:
+    return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
 
 
 def _import_distributed():
@@ -206,14 +210,21 @@ class DaskScheduler:
             self.cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
                                         dashboard_address=":0", silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
+            self.client.register_plugin(_ignore_ctrl_c(), name="auvmission-ignore-ctrl-c")
         else:
             try:
                 self.client = Client(self.spec, timeout=self.timeout_s)
             except (OSError, TimeoutError) as exc:
-                text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-                raise InputError(f"--scheduler {self.spec}: cannot reach a Dask scheduler there "
-                                 f"({text}); start one with `dask scheduler` and its workers with "
-                                 f"`dask worker {self.spec}`") from None
+                raise SchedulerError(f"--scheduler {self.spec}: cannot reach a Dask scheduler "
+                                     f"there ({_text(exc)}); start one with `dask scheduler` and "
+                                     f"its workers with `dask worker {self.spec}`") from None
+            try:
+                self.client.wait_for_workers(1, timeout=self.timeout_s)
+            except (OSError, TimeoutError):
+                self.close()
+                raise SchedulerError(f"--scheduler {self.spec}: no worker joined the scheduler "
+                                     f"within {self.timeout_s:g} s; start them with "
+                                     f"`dask worker {self.spec} --nthreads 1`") from None
         return self
 
     def __exit__(self, *exc):
@@ -241,13 +252,13 @@ class DaskScheduler:
         if not items:
             return
         from distributed import as_completed as dask_completed
+        from distributed.comm import CommClosedError
 
         client = self.client
-        if self.spec != "dask" and not client.scheduler_info().get("workers"):
-            client.wait_for_workers(1, timeout=self.timeout_s)
-        scattered = {k: client.scatter(v, broadcast=True, hash=False) for k, v in shared.items()}
-        futures = {}
+        futures, scattered = {}, {}
         try:
+            scattered = {k: client.scatter(v, broadcast=True, hash=False)
+                         for k, v in shared.items()}
             for item_id, site, budget, expansion, task in items:
                 fut = client.submit(run_item, scattered[site], budget, expansion, task,
                                     pure=False)
@@ -261,12 +272,17 @@ class DaskScheduler:
                     rec = lost(task, exc)
                 fut.release()
                 on_result(item_id, rec)
+        except (CommClosedError, TimeoutError) as exc:  # the scheduler went away
+            raise SchedulerError(f"--scheduler {self.name}: lost the Dask scheduler "
+                                 f"({_text(exc)}); finished tasks are kept: run again with "
+                                 "--resume") from None
         except BaseException:
             if futures:
                 client.cancel(list(futures), force=True)
             raise
         finally:
-            client.cancel(list(scattered.values()), force=True)
+            if scattered and client.status == "running":
+                client.cancel(list(scattered.values()), force=True)
 
 
 class _Borrowed:
@@ -280,6 +296,23 @@ class _Borrowed:
 
     def __exit__(self, *exc):
         return False
+
+
+def _ignore_ctrl_c():
+    """A worker plugin: the LocalCluster's workers share this terminal, and Ctrl-C is for the
+    process running the evaluation (which cancels the tasks and closes the cluster), not for
+    them to die of one by one."""
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class IgnoreCtrlC(WorkerPlugin):
+        def setup(self, worker):
+            import signal
+            import threading
+
+            if threading.current_thread() is threading.main_thread():
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    return IgnoreCtrlC()
 
 
 def make_scheduler(spec="local", jobs: int | None = None):
