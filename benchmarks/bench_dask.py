@@ -21,8 +21,8 @@ shared out over the workers, whichever is longer (plus the measured start-up).
 
 Writes ``benchmarks/results/dask.json``. Usage::
 
-    python benchmarks/bench_dask.py [--repeat 3] [--runs 4] [--iterations 300]
-        [--candidates 300] [--sample PATH] [--out PATH]
+    python benchmarks/bench_dask.py [--repeat 3] [--runs 6] [--iterations 1000]
+        [--candidates 1000] [--sample PATH] [--out PATH]
 """
 
 from __future__ import annotations
@@ -76,9 +76,9 @@ def task_seconds(results):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--runs", type=int, default=4)
-    ap.add_argument("--iterations", type=int, default=300)
-    ap.add_argument("--candidates", type=int, default=300)
+    ap.add_argument("--runs", type=int, default=6)
+    ap.add_argument("--iterations", type=int, default=1000)
+    ap.add_argument("--candidates", type=int, default=1000)
     ap.add_argument("--sample", default=None)
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "dask.json"))
     args = ap.parse_args(argv)

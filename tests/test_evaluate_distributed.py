@@ -130,9 +130,14 @@ def register(client, monkeypatch, kind, marker=None):
 
 
 def test_dask_gives_the_local_results_bit_for_bit(problem, address):
+    from auvmission.heldout import held_out_fits
+
     planners = ["rrt", "templates", "mcts"]
-    local = ev.evaluate(problem, planners, jobs=1, params=TEMPLATES, **FAST)
-    dask = ev.evaluate(problem, planners, scheduler=address, params=TEMPLATES, **FAST)
+    fits = held_out_fits(problem, seed=FAST["seed"])  # fitted here once, scoring both
+    local = ev.evaluate(problem, planners, jobs=1, params=TEMPLATES, held_out=fits, **FAST)
+    dask = ev.evaluate(problem, planners, scheduler=address, params=TEMPLATES, held_out=fits,
+                       **FAST)
+    assert all(r.held_out for r in dask.runs)
     assert dask.machine["scheduler"] == address and dask.machine["jobs"] == 2
     assert local.machine["scheduler"] == "local"
     assert all(r.ok for r in dask.runs) and dask.baseline.ok

@@ -28,18 +28,22 @@ from .tasks import (
     ProblemSpec,
     Task,
     as_problem,
+    error_text,
+    lost,
     machine_info,
     problem_fingerprint,
     problem_info,
     run_seed,
+    run_task,
     task_key,
     transect_seed,
     with_budget,
 )
 
 __all__ = ["PAPER_BUDGETS", "Cell", "Options", "ProblemSpec", "Task", "as_problem",
-           "check_planners", "evaluate", "evaluate_sites", "machine_info", "run_cells",
-           "run_seed", "transect_seed", "with_budget"]
+           "check_planners", "error_text", "evaluate", "evaluate_sites", "execute", "lost",
+           "machine_info", "problem_info", "run_cells", "run_seed", "run_task", "transect_seed",
+           "with_budget"]
 
 #: The paper's budgets (m).
 PAPER_BUDGETS = (1000.0, 2500.0, 5000.0, 10000.0)
@@ -189,6 +193,15 @@ def run_cells(shared: dict, cells: list, scheduler=None, progress=True, journal=
         scheduler.run(shared, items, done)
     finally:
         bar.close()
+
+
+def execute(problem, tasks, jobs, progress, desc="evaluating", scheduler="local") -> list:
+    """Every task's record on one problem, in completion order (``jobs`` worker processes;
+    1 = this one)."""
+    cell = Cell("site", problem, None, None, list(tasks))
+    with make_scheduler(scheduler, jobs) as sch:
+        run_cells({"site": problem}, [cell], sch, progress, desc=desc)
+    return cell.records
 
 
 def assemble(cell: Cell, options: Options, fits, machine: dict, wall_s: float) -> EvaluationResult:

@@ -67,6 +67,7 @@ def _import_distributed():
 
 _SHARED = None  # the pool's problems (site key -> problem), set by its initializer
 _AT_BUDGET: dict = {}  # (id(site problem), budget, expansion) -> (site problem, problem)
+_UNPICKLED: dict = {}  # id(pickled site problem) -> (the bytes, the problem)
 _LIMITED = False
 
 
@@ -94,10 +95,25 @@ def problem_at(base, budget_m, expansion_m):
     return hit[1]
 
 
+def unpickled(payload: bytes):
+    """The problem pickled in ``payload``, unpickled once per worker process."""
+    hit = _UNPICKLED.get(id(payload))
+    if hit is None or hit[0] is not payload:
+        if len(_UNPICKLED) > 16:
+            _UNPICKLED.clear()
+        hit = (payload, pickle.loads(payload))
+        _UNPICKLED[id(payload)] = hit
+    return hit[1]
+
+
 def run_item(base, budget_m, expansion_m, task):
     """One task on the site problem ``base`` (a Dask task's function; never raises for a
-    failing planner: the record says what failed)."""
+    failing planner: the record says what failed). ``base``: the problem, or its pickle (as
+    Dask sends it: unpickled here once, so that the worker holds the same arrays as a pool
+    worker, writeable and aligned, not views of a received buffer)."""
     _one_thread()
+    if isinstance(base, bytes):
+        base = unpickled(base)
     return run_task(task, problem_at(base, budget_m, expansion_m))
 
 
@@ -257,7 +273,8 @@ class DaskScheduler:
         client = self.client
         futures, scattered = {}, {}
         try:
-            scattered = {k: client.scatter(v, broadcast=True, hash=False)
+            scattered = {k: client.scatter(pickle.dumps(v, protocol=pickle.HIGHEST_PROTOCOL),
+                                           broadcast=True, hash=False)
                          for k, v in shared.items()}
             for item_id, site, budget, expansion, task in items:
                 fut = client.submit(run_item, scattered[site], budget, expansion, task,
