@@ -3,8 +3,9 @@ LocalCluster, and on Dask with 1 and 2 workers.
 
 The sweep: the Duxbury sample at budgets 1000 and 2500 m, planners rrt and templates, ``--runs``
 runs each (1 start of ``--iterations`` iterations; templates ``--candidates`` candidates), L_B of
-20 transects: 2 x (1 + 2 x runs) tasks. The problem is built once, outside the timings; the
-held-out scoring (the same work in this process whichever scheduler ran the tasks) is left out.
+20 transects: 2 x (1 + 2 x runs) tasks. Each timed run builds the problem (features, feature
+space) as ``auvmission evaluate`` does (on Dask while the workers start); the held-out scoring
+(the same work in this process whichever scheduler ran the tasks) is left out.
 
 Timed, median of ``--repeat`` runs, in this order within one run of the script so the ratios
 compare like with like:
@@ -45,11 +46,11 @@ BUDGETS = (1000.0, 2500.0)
 PLANNERS = ("rrt", "templates")
 
 
-def sweep(problem, scheduler, args, jobs=2):
+def sweep(spec, scheduler, args, jobs=2):
     from auvmission.evaluate import evaluate_sites
 
     t0 = time.perf_counter()
-    results, _ = evaluate_sites([problem], list(PLANNERS), BUDGETS, runs=args.runs,
+    results, _ = evaluate_sites([spec], list(PLANNERS), BUDGETS, runs=args.runs,
                                 iterations=args.iterations, restarts=1, n_transects=20, seed=0,
                                 jobs=jobs, progress=False, held_out=False, scheduler=scheduler,
                                 params={"templates": {"n_candidates": args.candidates}})
@@ -88,7 +89,7 @@ def main(argv=None):
     from auvmission.evaluate import ProblemSpec, machine_info
     from auvmission.evaluate.schedulers import DaskScheduler
 
-    problem = ProblemSpec(bathy=str(sample_path(args.sample)), budget_m=max(BUDGETS)).build()
+    problem = ProblemSpec(bathy=str(sample_path(args.sample)), budget_m=max(BUDGETS))
     times = {"local": [], "dask": [], "dask_warm_2": [], "dask_warm_1": []}
     reference = None
     durations = []
@@ -130,7 +131,7 @@ def main(argv=None):
     projected = {str(n): round(startup + max(longest, total / n), 2) for n in (1, 2, 4, 8, 16)}
     out = {
         "benchmark": "evaluation sweep: local process pool vs Dask LocalCluster",
-        "sweep": {"site": Path(problem.bathymetry.source).name, "budgets_m": list(BUDGETS),
+        "sweep": {"site": Path(problem.bathy).name, "budgets_m": list(BUDGETS),
                   "planners": list(PLANNERS), "runs": args.runs, "iterations": args.iterations,
                   "templates_candidates": args.candidates, "transects": 20, "restarts": 1,
                   "tasks": len(durations), "held_out": False},

@@ -167,18 +167,20 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
                          crs=raster_crs, seed=seed, launch=launch, recover=recover,
                          recover_radius_m=recover_radius, avoid=list(avoid) or None,
                          avoid_buffer_m=avoid_buffer) for b in sites]
-    problems = [spec.build() for spec in specs]  # at the largest budget of a sweep
-    for b, problem in zip(sites, problems):
-        warnings = []
-        for bud in (blist or [problem.budget_m]):
-            try:
-                warnings += [w if not (sweep or several) else f"{b} at {bud:g} m: {w}"
-                             for w in with_budget(problem, bud).warnings]
-            except AuvMissionError:
-                pass  # the evaluation records why this budget cannot be evaluated
-        echo_warnings(warnings)
     try:
-        with make_scheduler(scheduler, jobs) as sch:  # a cluster started or reached here, once
+        # A Dask cluster is started (or reached) first: its workers start while the problems
+        # are built here.
+        with make_scheduler(scheduler, jobs) as sch:
+            problems = [spec.build() for spec in specs]  # at the largest budget of a sweep
+            for b, problem in zip(sites, problems):
+                warnings = []
+                for bud in (blist or [problem.budget_m]):
+                    try:
+                        warnings += [w if not (sweep or several) else f"{b} at {bud:g} m: {w}"
+                                     for w in with_budget(problem, bud).warnings]
+                    except AuvMissionError:
+                        pass  # the evaluation records why this budget cannot be evaluated
+                echo_warnings(warnings)
             folder.mkdir(exist_ok=True)
             journal = Journal(journal_path, resume=resume)
             journal.write()

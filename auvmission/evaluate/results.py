@@ -365,15 +365,20 @@ class EvaluationResult:
             which = ()
         outputs = [folder / "results.json", folder / "results.md"] + [folder / w for w in which]
         check_folder(folder, outputs, overwrite)
-        with atomic_write(folder / "results.json", overwrite=overwrite) as fh:
-            json.dump(self.to_dict(), fh, indent=1, allow_nan=False)
-            fh.write("\n")
-        with atomic_write(folder / "results.md", overwrite=overwrite) as fh:
-            fh.write(self.to_markdown())
+        write_results(folder, self.to_dict(), self.to_markdown(), overwrite)
         written = [folder / "results.json", folder / "results.md"]
         written += self.write_figures(folder, overwrite=overwrite, which=which,
                                       tsne_points=tsne_points)
         return written
+
+
+def write_results(folder: Path, data: dict, markdown: str, overwrite: bool = False) -> None:
+    """``folder/results.json`` (``data``) and ``folder/results.md``, each written atomically."""
+    with atomic_write(folder / "results.json", overwrite=overwrite) as fh:
+        json.dump(data, fh, indent=1, allow_nan=False)
+        fh.write("\n")
+    with atomic_write(folder / "results.md", overwrite=overwrite) as fh:
+        fh.write(markdown)
 
 
 def check_results_folder(folder, overwrite: bool = False, sweep: bool = False) -> Path:

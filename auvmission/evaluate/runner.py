@@ -258,9 +258,9 @@ def evaluate(problem, planners, runs: int = 10, iterations: int | None = None,
                             params)
     if held_out is True:  # check the settings before any work
         HeldOutFits(n_fits=n_fits, n_centres=eval_centres, k_sweep=tuple(k_sweep))
-    problem = as_problem(problem)
-    cell = Cell("site", problem, None, None, options.tasks())
-    with make_scheduler(scheduler, jobs) as sch:
+    with make_scheduler(scheduler, jobs) as sch:  # Dask workers start while the problem is built
+        problem = as_problem(problem)
+        cell = Cell("site", problem, None, None, options.tasks())
         run_cells({"site": problem}, [cell], sch, progress, journal)
         machine = _machine(sch)
     fits = None
@@ -289,19 +289,19 @@ def evaluate_sites(sites, planners, budgets, expansion_m=None, runs: int = 10,
     if held_out is True:
         HeldOutFits(n_fits=n_fits, n_centres=eval_centres, k_sweep=tuple(k_sweep))
     budgets = [float(b) for b in budgets]
-    problems = [s.build(budget_m=max(budgets)) if isinstance(s, ProblemSpec) else as_problem(s)
-                for s in sites]
-    shared = {f"site{i}": p for i, p in enumerate(problems)}
-    cells, errors = {}, {}
-    for i, base in enumerate(problems):
-        for b in budgets:
-            try:
-                prob = with_budget(base, b, expansion_m)
-            except AuvMissionError as exc:
-                errors[(i, b)] = str(exc)
-                continue
-            cells[(i, b)] = Cell(f"site{i}", prob, b, expansion_m, options.tasks())
-    with make_scheduler(scheduler, jobs) as sch:
+    with make_scheduler(scheduler, jobs) as sch:  # Dask workers start while problems are built
+        problems = [s.build(budget_m=max(budgets)) if isinstance(s, ProblemSpec)
+                    else as_problem(s) for s in sites]
+        shared = {f"site{i}": p for i, p in enumerate(problems)}
+        cells, errors = {}, {}
+        for i, base in enumerate(problems):
+            for b in budgets:
+                try:
+                    prob = with_budget(base, b, expansion_m)
+                except AuvMissionError as exc:
+                    errors[(i, b)] = str(exc)
+                    continue
+                cells[(i, b)] = Cell(f"site{i}", prob, b, expansion_m, options.tasks())
         run_cells(shared, list(cells.values()), sch, progress, journal)
         machine = _machine(sch)
     results = {}

@@ -95,6 +95,10 @@ def problem_at(base, budget_m, expansion_m):
     return hit[1]
 
 
+async def _warm_up():
+    """Nothing: a Dask worker importing this module to run it imports what the tasks need."""
+
+
 def unpickled(payload: bytes):
     """The problem pickled in ``payload``, unpickled once per worker process."""
     hit = _UNPICKLED.get(id(payload))
@@ -227,6 +231,9 @@ class DaskScheduler:
                                         dashboard_address=":0", silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
             self.client.register_plugin(_ignore_ctrl_c(), name="auvmission-ignore-ctrl-c")
+            # The workers import auvmission now (unpickling this function does), while this
+            # process goes on building the problems.
+            self.client.run(_warm_up, wait=False)
         else:
             try:
                 self.client = Client(self.spec, timeout=self.timeout_s)

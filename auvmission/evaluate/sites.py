@@ -5,13 +5,12 @@ one scheduler (:func:`~.runner.evaluate_sites`), written as one ``results.json``
 from __future__ import annotations
 
 import datetime as _dt
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import __version__
-from ..io import atomic_write, jsonable
-from .results import EvaluationResult, check_folder
+from ..io import jsonable
+from .results import EvaluationResult, check_folder, write_results
 from .runner import evaluate_sites
 
 #: Files :meth:`SitesResult.save` writes.
@@ -94,11 +93,7 @@ class SitesResult:
         folder = Path(folder)
         outputs = [folder / n for n in OUTPUTS]
         check_folder(folder, outputs, overwrite)
-        with atomic_write(folder / "results.json", overwrite=overwrite) as fh:
-            json.dump(self.to_dict(), fh, indent=1, allow_nan=False)
-            fh.write("\n")
-        with atomic_write(folder / "results.md", overwrite=overwrite) as fh:
-            fh.write(self.to_markdown())
+        write_results(folder, self.to_dict(), self.to_markdown(), overwrite)
         return outputs
 
 
