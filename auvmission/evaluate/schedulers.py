@@ -35,6 +35,9 @@ from .tasks import _mp_context, lost, run_task, with_budget
 DASK_HINT = ("--scheduler dask needs Dask's distributed scheduler: "
              "pip install 'auvmission[distributed]'")
 
+#: The Dask setting that makes worker processes trim memory aggressively (see DaskScheduler).
+PRE_SPAWN_TRIM = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"
+
 _ADDRESS = re.compile(r"^[a-z][a-z0-9+.-]*://\S+$")
 
 
@@ -227,8 +230,13 @@ class DaskScheduler:
         if self.timeout_s is None:
             self.timeout_s = parse_timedelta(dask.config.get("distributed.comm.timeouts.connect"))
         if self.spec == "dask":
-            self.cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
-                                        dashboard_address=":0", silence_logs=logging.ERROR)
+            # Dask's nannies set MALLOC_TRIM_THRESHOLD_ in their workers, which fixes glibc's
+            # mmap threshold at 128 kB: every larger numpy temporary is then mapped and unmapped
+            # again, and the planners' tasks ran about 1.5 x slower (measured). Not here.
+            with dask.config.set({PRE_SPAWN_TRIM: None}):
+                self.cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1,
+                                            processes=True, dashboard_address=":0",
+                                            silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
             self.client.register_plugin(_ignore_ctrl_c(), name="auvmission-ignore-ctrl-c")
             # The workers import auvmission now (unpickling this function does), while this
