@@ -3,8 +3,8 @@
 A scheduler runs *items*: ``(item_id, site_key, budget_m, expansion_m, task)``. The problems
 they run on are given once as ``shared`` (site key -> the built :class:`SurveyProblem` of that
 site, with its bathymetry, features and fitted feature space): the pool unpickles them once per
-worker process, Dask scatters them to every worker once (``client.scatter(..., broadcast=True)``);
-a task carries only its budget and its :class:`~.tasks.Task`. On the worker the problem at the
+worker process, Dask scatters each one's pickle to every worker once
+(``client.scatter(..., broadcast=True)``), unpickled there once; a task carries only its budget and its :class:`~.tasks.Task`. On the worker the problem at the
 task's budget is :func:`~.tasks.with_budget` of the site's problem (kept for the worker's next
 task), so a task runs the same arithmetic whichever scheduler runs it.
 
