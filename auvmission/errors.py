@@ -70,3 +70,7 @@ class LinkError(AuvMissionError, ConnectionError):
     """No answer from the vehicle on the link (no heartbeat, or a protocol timeout)."""
 
     exit_code = 5
+
+
+class SchedulerError(AuvMissionError, RuntimeError):
+    """A Dask scheduler that cannot be reached, has no workers or went away."""
