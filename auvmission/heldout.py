@@ -26,7 +26,7 @@ from .errors import FeatureError, InputError
 from .metrics import m_c, m_k, path_points
 from .space import FeatureSpace
 
-#: Fits at least (the issue of one noisy yardstick needs a spread).
+#: Fits at least (one fit is a noisy yardstick; several give its spread).
 MIN_FITS = 5
 #: Default main K and the K sweep (a planner tuned to one K shows in the sweep).
 DEFAULT_K = 10

@@ -57,7 +57,7 @@ def site(bathy, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def dive(site):
-    """The issue's command on the crop: one-step export with launch, recovery and a zone."""
+    """The README's field command on the crop: one-step export with launch, recovery and a zone."""
     out = site["folder"] / "dive.xml"
     res = run("export", CROP, "--vehicle", "sparus2", "--budget", 800, "--launch", site["launch"],
               "--recover", "launch", "--avoid", site["zones"], "--area", site["area"],

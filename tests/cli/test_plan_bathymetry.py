@@ -46,7 +46,7 @@ def test_plan_records_its_bathymetry(planned):
 
 
 def test_export_of_a_plan_finds_its_bathymetry(planned, tmp_path):
-    # the formats issue's example, as written
+    # the README's example, as written
     out = tmp_path / "dive.waypoints"
     res = run("export", planned / "plan.geojson", "--vehicle", "bluerov2", "-o", out)
     assert res.exit_code == 0, res.output
