@@ -18,6 +18,7 @@ import json
 import math
 import os
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -100,7 +101,10 @@ class Bathymetry:
         if p.is_dir():
             raise BathymetryError(f"{p}: is a folder, not a raster file")
         try:
-            src = rasterio.open(p)
+            with warnings.catch_warnings():
+                # a raster without a geotransform is refused below, with the fix
+                warnings.simplefilter("ignore", rasterio.errors.NotGeoreferencedWarning)
+                src = rasterio.open(p)
         except RasterioIOError as exc:
             raise BathymetryError(
                 f"{p}: not a raster GDAL can read ({str(exc).splitlines()[0][:120]}); give a GeoTIFF"
@@ -108,6 +112,12 @@ class Bathymetry:
         with src:
             if band < 1 or band > src.count:
                 raise BathymetryError(f"{p}: has {src.count} band(s); band {band} does not exist")
+            if src.transform.is_identity and not src.gcps[0]:
+                raise BathymetryError(
+                    f"{p}: the raster has no geotransform, so its cell size and position are "
+                    "unknown; georeference it first (e.g. gdal_translate -a_ullr ULX ULY LRX LRY "
+                    "-a_srs EPSG:...)"
+                )
             src_crs = src.crs
             given_crs = None
             if src_crs is None:

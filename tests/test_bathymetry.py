@@ -127,6 +127,17 @@ def test_no_crs_needs_one(tmp_path):
     assert Bathymetry.open(p, crs="EPSG:32619").crs.to_epsg() == 32619
 
 
+def test_no_geotransform_is_refused_even_with_a_crs(tmp_path):
+    import rasterio
+
+    p = tmp_path / "bare.tif"
+    with rasterio.open(p, "w", driver="GTiff", width=5, height=5, count=1,
+                       dtype="float32") as dst:
+        dst.write(np.full((1, 5, 5), -10.0, dtype=np.float32))
+    with pytest.raises(BathymetryError, match="no geotransform"):
+        Bathymetry.open(p, crs="EPSG:32619")
+
+
 def test_bad_files(tmp_path):
     with pytest.raises(BathymetryError, match="no such file"):
         Bathymetry.open(tmp_path / "missing.tif")
