@@ -242,7 +242,12 @@ def _write(camp, base, prof, folder, paths, fmt, vertical_mode, force, overwrite
                 ll = read_track_lonlat(t)
                 x, y = base.bathymetry.lonlat_to_xy(ll[:, 0], ll[:, 1])
                 tracks[f"prior {i}"] = list(zip(x, y))
-        points = {f"launch {d.index}": d.launch for d in camp.dives if d.launch is not None}
+        launches: dict = {}  # one marker per launch point, naming the dives that start there
+        for d in camp.dives:
+            if d.launch is not None:
+                launches.setdefault(tuple(float(v) for v in d.launch), []).append(str(d.index))
+        points = {f"launch (dive{'s' if len(ix) > 1 else ''} {', '.join(ix)})": xy
+                  for xy, ix in launches.items()}
         t_map = tmp / paths["map"].name
         plot_paths(base.bathymetry, tracks, t_map, field=base.field_geometry, points=points or None,
                    title=f"campaign: {len(camp.dives)} dives of {base.budget_m:g} m")
