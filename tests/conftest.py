@@ -8,6 +8,22 @@ CROP = DATA / "duxbury_hull_5m_200x200.tif"
 SAMPLE = ROOT / "samples" / "duxbury_hull_5m.tif"
 
 
+@pytest.fixture(scope="module")
+def sparus():
+    """The shipped Sparus II profile."""
+    from auvmission.vehicle import load_vehicle
+
+    return load_vehicle("sparus2")
+
+
+@pytest.fixture(scope="module")
+def rov():
+    """The shipped BlueROV2 profile."""
+    from auvmission.vehicle import load_vehicle
+
+    return load_vehicle("bluerov2")
+
+
 @pytest.fixture(scope="session")
 def crop_path():
     if not CROP.exists():

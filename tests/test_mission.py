@@ -12,7 +12,6 @@ from auvmission.field import Drift
 from auvmission.geo import to_lonlat
 from auvmission.mission import TERRAIN_SPLIT_FACTOR, Mission, MissionWaypoint
 from auvmission.plan import SurveyPlan
-from auvmission.vehicle import load_vehicle
 
 X0, Y0 = 500_000.0, 4_600_000.0
 CRS = "EPSG:32619"
@@ -28,16 +27,6 @@ def flat(d=30.0, n=200):
 
 def plan(*pts, crs=CRS):
     return SurveyPlan(np.array([[X0 + x, Y0 - y] for x, y in pts], dtype=float), crs)
-
-
-@pytest.fixture(scope="module")
-def rov():
-    return load_vehicle("bluerov2")
-
-
-@pytest.fixture(scope="module")
-def sparus():
-    return load_vehicle("sparus2")
 
 
 def underwater_legs(m):

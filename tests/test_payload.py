@@ -12,28 +12,16 @@ import pytest
 from auvmission.payload import (
     footprint_m,
     imaging_summary,
-    leg_imaging,
     min_valid_altitude_m,
     plan_imaging,
     trigger_spacing_m,
 )
 from auvmission.plan import SurveyPlan
 from auvmission.validate import validate
-from auvmission.vehicle import load_vehicle
 
 from test_validate import CRS, flat, mission, rules, site
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(scope="module")
-def sparus():
-    return load_vehicle("sparus2")
-
-
-@pytest.fixture(scope="module")
-def rov():
-    return load_vehicle("bluerov2")
 
 
 # ------------------------------------------------------------------ geometry

@@ -11,7 +11,6 @@ from auvmission.errors import InputError
 from auvmission.geo import to_lonlat
 from auvmission.mission import Mission
 from auvmission.validate import validate
-from auvmission.vehicle import load_vehicle
 
 CELL = 5.0
 X0, Y0 = 358000.0, 4680000.0
@@ -46,11 +45,6 @@ def mission(points, vehicle, bathy=None):
         r.setdefault("tolerance_m", vehicle.waypoint_tolerance_m)
         r.setdefault("imaging", r["kind"] == "survey")  # the payload on over the survey legs
     return Mission.from_lonlat(recs, crs=CRS, vehicle=vehicle.name)
-
-
-@pytest.fixture(scope="module")
-def sparus():
-    return load_vehicle("sparus2")
 
 
 def flat(depth):

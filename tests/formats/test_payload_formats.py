@@ -19,16 +19,6 @@ M = mavutil.mavlink
 SEEDS = range(12)
 
 
-@pytest.fixture(scope="module")
-def sparus():
-    return load_vehicle("sparus2")
-
-
-@pytest.fixture(scope="module")
-def rov():
-    return load_vehicle("bluerov2")
-
-
 def imaged_mission(seed, modes=("depth", "altitude")):
     """A random mission whose survey legs are imaged, with transits before, among and after."""
     m = random_mission(seed, n=10, modes=modes, extra_transits=True)
