@@ -460,14 +460,29 @@ class ValueStats:
     max_value: float = -math.inf
 
     def add(self, values) -> "ValueStats":
+        """Count the finite ones of ``values``."""
         v = np.asarray(values, dtype=np.float64)
-        v = v[np.isfinite(v)]
+        return self.add_finite(v[np.isfinite(v)])
+
+    def add_finite(self, values: np.ndarray) -> "ValueStats":
+        """:meth:`add` for an array of finite values (any float or integer dtype; compared in
+        its own dtype, which is exact for the thresholds here), without a float64 copy."""
+        v = np.asarray(values).ravel()
         if v.size:
             self.n_valid += int(v.size)
             self.n_negative += int(np.count_nonzero(v < 0))
             self.n_deep_negative += int(np.count_nonzero(v < -DRYING_MAX_M))
             self.min_value = min(self.min_value, float(v.min()))
             self.max_value = max(self.max_value, float(v.max()))
+        return self
+
+    def merge(self, other: "ValueStats") -> "ValueStats":
+        """Add the counts of ``other`` (another part of the same raster) to these."""
+        self.n_valid += other.n_valid
+        self.n_negative += other.n_negative
+        self.n_deep_negative += other.n_deep_negative
+        self.min_value = min(self.min_value, other.min_value)
+        self.max_value = max(self.max_value, other.max_value)
         return self
 
     @property

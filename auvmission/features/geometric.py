@@ -26,7 +26,9 @@ gdaldem (which sums the window in float32) slope agrees to about 3e-5 degrees an
 on the Duxbury sample; gdaldem's float32 rounding flags a handful of near-flat windows
 (slope < 1e-4 degrees) as flat where the exact sums are not zero, and vice versa. The work is
 split into strips of rows run in a small thread pool (numpy releases the GIL), so temporaries
-stay in cache; the result does not depend on the strip or tile boundaries.
+stay in cache; the result does not depend on the strip or tile boundaries. Where numba is
+loaded, or the raster is large enough to repay loading it (:mod:`.compiled`), each strip is one
+compiled pass doing the same operations in the same order: the bands are the same bit for bit.
 """
 
 from __future__ import annotations
@@ -38,16 +40,17 @@ from pathlib import Path
 
 import numpy as np
 
-from ..bathymetry import Bathymetry, ValueStats, decide_values, metadata_hint
+from ..bathymetry import DRYING_MAX_M, Bathymetry, ValueStats, decide_values, metadata_hint
 from ..errors import BathymetryError, FeatureError, InputError
 from ..geo import crs_to_string, parse_crs
 from ..io import atomic_path, check_output, sha256_file
+from . import compiled
 from .raster import FeatureRaster, check_compress, gtiff_options
 
 NAMES = ["depth_m", "slope_deg", "aspect_north", "aspect_east", "tri_m"]
 KIND = "geometric"
 
-_STRIP_CELLS = 1 << 17  # cells per work unit: its float32 temporaries (~0.5 MiB each) stay in cache
+_STRIP_CELLS = 1 << 15  # cells per work unit: its temporaries (128-256 KiB each) stay in cache
 _RAD2DEG = np.float32(180.0 / math.pi)
 _TINY = np.float32(np.finfo(np.float32).tiny)
 
@@ -129,29 +132,57 @@ def _strip_kernel(zp: np.ndarray, out: np.ndarray, kx: np.float32, ky: np.float3
 
 
 def _compute_interior(z: np.ndarray, out: np.ndarray, xres: float, yres: float,
-                      threads: int | None = None) -> None:
-    """Fill ``out`` (5, R - 2, C - 2) with the features of the interior of ``z`` (R, C)."""
-    rows = z.shape[0] - 2
-    if rows <= 0 or z.shape[1] <= 2:
-        return
+                      threads: int | None = None, at=(0, 0), count: bool = False,
+                      fast: bool | None = None):
+    """Fill ``out[:, at[0]:at[0] + R - 2, at[1]:at[1] + C - 2]`` with the features of the
+    interior of ``z`` (R, C); ``out`` is a C-contiguous float32 (5, ., .) array. With ``count``,
+    returns the number of those cells whose five bands are finite.
+
+    The rows are cut into strips run on ``threads`` threads. Where numba is installed each strip
+    is one compiled pass (:func:`.compiled.horn_tri`, then numpy's arctangent) when ``fast``
+    (by default: when :func:`.compiled.use_for` says so for ``z``'s size), else
+    :func:`_strip_kernel`; the bands are the same bit for bit.
+    """
+    rows, cols = z.shape[0] - 2, z.shape[1] - 2
+    if rows <= 0 or cols <= 0:
+        return 0
     kx = np.float32(1.0 / (8.0 * float(xres)))
     ky = np.float32(1.0 / (8.0 * float(yres)))
     step = max(8, _STRIP_CELLS // max(z.shape[1], 1))
-    starts = list(range(0, rows, step))
-    jobs = [(z[r0:min(r0 + step, rows) + 2], out[:, r0:min(r0 + step, rows)]) for r0 in starts]
+    strips = [(r0, min(r0 + step, rows)) for r0 in range(0, rows, step)]
     threads = _n_threads() if threads is None else threads
-    def work(job):
-        # Absurd depths (an undeclared nodata such as -3.4e38) overflow float32 to inf, which
-        # FeatureRaster.valid treats as invalid; no warning for them.
-        with np.errstate(over="ignore", invalid="ignore"):
-            _strip_kernel(job[0], job[1], kx, ky)
+    oi, oj = at
+    fast = compiled.use_for(z.size) if fast is None else fast
+    if fast and compiled.AVAILABLE and z.dtype in compiled.DTYPES:
+        z = np.ascontiguousarray(z)
 
-    if threads <= 1 or len(jobs) == 1:
-        for job in jobs:
-            work(job)
-        return
-    with ThreadPoolExecutor(max_workers=min(threads, len(jobs))) as pool:
-        list(pool.map(work, jobs))
+        def work(strip):
+            r0, r1 = strip
+            with np.errstate(over="ignore", invalid="ignore"):
+                hyp, valid = compiled.horn_tri(z, r0, r1 - r0, out, oi + r0, oj, kx, ky, _TINY)
+                np.arctan(hyp, out=hyp)
+                np.multiply(hyp, _RAD2DEG, out=out[1, oi + r0:oi + r1, oj:oj + cols])
+            return valid
+    else:
+        def work(strip):
+            r0, r1 = strip
+            view = out[:, oi + r0:oi + r1, oj:oj + cols]
+            # Absurd depths (an undeclared nodata such as -3.4e38) overflow float32 to inf,
+            # which FeatureRaster.valid treats as invalid; no warning for them.
+            with np.errstate(over="ignore", invalid="ignore"):
+                _strip_kernel(z[r0:r1 + 2], view, kx, ky)
+            if not count:
+                return 0
+            # All five bands are finite exactly where depth and TRI are: a finite depth band
+            # means a finite tan(slope), hence finite slope and aspect.
+            ok = np.isfinite(view[0])
+            ok &= np.isfinite(view[4])
+            return int(np.count_nonzero(ok))
+
+    if threads <= 1 or len(strips) == 1:
+        return sum(work(s) for s in strips)
+    with ThreadPoolExecutor(max_workers=min(threads, len(strips))) as pool:
+        return sum(pool.map(work, strips))
 
 
 def geometric_arrays(depth, xres: float, yres: float, threads: int | None = None) -> np.ndarray:
@@ -173,7 +204,7 @@ def geometric_arrays(depth, xres: float, yres: float, threads: int | None = None
     out[:, -1, :] = np.nan
     out[:, :, 0] = np.nan
     out[:, :, -1] = np.nan
-    _compute_interior(z, out[:, 1:-1, 1:-1], xres, yres, threads)
+    _compute_interior(z, out, xres, yres, threads, at=(1, 1))
     return out
 
 
@@ -208,7 +239,7 @@ def _windows(rows: int, cols: int, tile: int):
             yield r0, c0, min(tile, rows - r0), min(tile, cols - c0)
 
 
-def _read_depth_into(src, out, r0, c0, nodata, decided) -> bool:
+def _read_depth_into(src, out, r0, c0, nodata, decided, fast: bool = False) -> bool:
     """Read the window of ``out``'s shape at (r0, c0) into ``out`` as depths (float64, NaN invalid).
 
     Exactly as Bathymetry.open reads a raster: non-finite cells and the nodata value are invalid,
@@ -217,7 +248,10 @@ def _read_depth_into(src, out, r0, c0, nodata, decided) -> bool:
     from rasterio.windows import Window
 
     h, w = out.shape
-    out[...] = src.read(1, window=Window(c0, r0, w, h))     # to float64, exact
+    raw = src.read(1, window=Window(c0, r0, w, h))
+    if fast and compiled.AVAILABLE and raw.dtype in compiled.DTYPES:
+        return compiled.to_depth(raw, out, decided == "elevation", nodata)
+    out[...] = raw                                           # to float64, exact
     if decided == "elevation":
         np.negative(out, out=out)
     with np.errstate(invalid="ignore"):
@@ -242,23 +276,26 @@ def _prefetched(pool, fn, items):
         yield cur
 
 
-def _scan_window(src, win, nodata):
-    """Valid values of one window as float64 (what ValueStats.add works on), and whether the
-    window holds NaN while the raster declares no nodata value."""
+def _scan_window(src, win, nodata, fast: bool = False):
+    """The :class:`ValueStats` of one window's valid values, and whether the window holds NaN
+    while the raster declares no nodata value (one compiled pass when ``fast``)."""
     from rasterio.windows import Window
 
     r0, c0, h, w = win
     a = src.read(1, window=Window(c0, r0, w, h))
+    if fast and compiled.AVAILABLE and a.dtype in compiled.DTYPES:
+        n, neg, deep, lo, hi, has_nan = compiled.scan_counts(a, nodata, DRYING_MAX_M)
+        return ValueStats(n, neg, deep, lo, hi), has_nan and nodata is None
     ok = np.isfinite(a)
     has_nan = False
     if nodata is not None and np.isfinite(nodata):
         ok &= a != nodata
     elif nodata is None:
         has_nan = bool(np.isnan(a).any())
-    return np.asarray(a[ok], dtype=np.float64), has_nan
+    return ValueStats().add_finite(a[ok]), has_nan
 
 
-def _decide_values_streaming(src, nodata, values, tile, path, pool=None):
+def _decide_values_streaming(src, nodata, values, tile, path, pool=None, fast: bool = False):
     """Scan the raster once to decide elevation/depth exactly as Bathymetry.open does.
 
     With a thread ``pool``, the next window is read on it while this one's values are counted.
@@ -266,13 +303,13 @@ def _decide_values_streaming(src, nodata, values, tile, path, pool=None):
     wins = list(_windows(src.height, src.width, tile))
 
     def job(win):
-        return _scan_window(src, win, nodata)
+        return _scan_window(src, win, nodata, fast)
 
     stats = ValueStats()
     nan_unflagged = False
-    for v, has_nan in (map(job, wins) if pool is None else _prefetched(pool, job, wins)):
+    for part, has_nan in (map(job, wins) if pool is None else _prefetched(pool, job, wins)):
         nan_unflagged = nan_unflagged or has_nan
-        stats.add(v)
+        stats.merge(part)
     if stats.n_valid == 0:
         raise BathymetryError(f"{path}: every cell is nodata; nothing to plan on")
     notes = ["NaN cells with no nodata value set were treated as nodata"] if nan_unflagged else []
@@ -281,21 +318,50 @@ def _decide_values_streaming(src, nodata, values, tile, path, pool=None):
     return decided, notes
 
 
-def _tile_job(src, win, rows, cols, nodata, decided, res):
+class _TileBuffers:
+    """The arrays of the tiles, two sets used in turn (one per job parity, per tile shape).
+
+    :func:`_prefetched` submits job k only after the caller has finished with the result of job
+    k - 1, hence with job k - 2's arrays (GDAL copies what it is given to write), so job k may
+    reuse them: reused memory spares the kernel zeroing fresh pages for every tile.
+    """
+
+    def __init__(self):
+        self._sets = {}
+        self._jobs = 0
+
+    def get(self, h: int, w: int):
+        """(padded depths (h + 2, w + 2) float64, features (5, h, w) float32) for the next job."""
+        key = (h, w, self._jobs % 2)
+        self._jobs += 1
+        if key not in self._sets:
+            self._sets[key] = (np.empty((h + 2, w + 2)),
+                               np.empty((len(NAMES), h, w), dtype=np.float32))
+        return self._sets[key]
+
+
+def _tile_job(src, win, rows, cols, nodata, decided, res, buffers: _TileBuffers | None = None,
+              fast: bool = False):
     """Read one tile with its one-cell halo and compute its features.
 
     Returns (features float32 (5, h, w), valid cells, whether any cell of the read window is a
-    valid depth).
+    valid depth). With ``buffers`` the arrays are theirs (see :class:`_TileBuffers`); ``fast``:
+    the compiled passes (:mod:`.compiled`).
     """
     r0, c0, h, w = win
     rr0, cc0 = max(r0 - 1, 0), max(c0 - 1, 0)
     rr1, cc1 = min(r0 + h + 1, rows), min(c0 + w + 1, cols)
-    zp = np.full((h + 2, w + 2), np.nan)  # the halo outside the raster stays NaN
+    zp, out = (buffers or _TileBuffers()).get(h, w)
+    # The halo outside the raster is NaN: it lies in the outer ring, which is set to NaN first
+    # and then overwritten by the read wherever the raster goes on.
+    zp[0] = zp[-1] = np.nan
+    zp[:, 0] = zp[:, -1] = np.nan
     inner = zp[rr0 - (r0 - 1):rr1 - (r0 - 1), cc0 - (c0 - 1):cc1 - (c0 - 1)]
-    any_depth = _read_depth_into(src, inner, rr0, cc0, nodata, decided)
-    out = np.empty((len(NAMES), h, w), dtype=np.float32)
-    _compute_interior(zp, out, res, res)
-    return out, int(np.isfinite(out).all(axis=0).sum()), any_depth
+    any_depth = _read_depth_into(src, inner, rr0, cc0, nodata, decided, fast)
+    # One thread: GDAL's compression threads keep every CPU busy meanwhile, and splitting the
+    # tile over threads would cost CPU time (about a third more in numpy) for no gain in wall time.
+    n_valid = _compute_interior(zp, out, res, res, threads=1, count=True, fast=fast)
+    return out, n_valid, any_depth
 
 
 def write_geometric_tiled(src_path, out_path, values: str = "auto", crs=None, tile: int = 1024,
@@ -307,7 +373,9 @@ def write_geometric_tiled(src_path, out_path, values: str = "auto", crs=None, ti
     features are computed and written to a float32 GeoTIFF with one band per feature (band
     descriptions = :data:`NAMES`), so memory stays at a few tiles whatever the raster's size.
     The next tile is read and computed on a worker thread while GDAL compresses and writes the
-    previous one (numpy and GDAL release the GIL), and the source's SHA-256 is hashed alongside.
+    previous one (numpy and GDAL release the GIL), and the source's SHA-256 is hashed alongside;
+    the tile is computed on one thread (the CPUs are compressing meanwhile) into arrays reused
+    from tile to tile, with the compiled passes where :func:`.compiled.use_for` says they pay.
     The layout and compression are those of :func:`~auvmission.features.raster.gtiff_options`:
     tiled, band-interleaved, ``compress="deflate"`` (default) at level 1 with no predictor and
     GDAL compressing on all CPUs, ``"zstd"``, ``"lzw"``, or ``None`` for uncompressed. The output
@@ -370,7 +438,9 @@ def write_geometric_tiled(src_path, out_path, values: str = "auto", crs=None, ti
                 f"{src_path}: the CRS's unit is {unit!r}; reproject to a metric CRS (e.g. UTM) first"
             )
         nodata = src.nodatavals[0]
-        decided, notes = _decide_values_streaming(src, nodata, values, tile, src_path, pool)
+        fast = compiled.use_for(rows * cols)
+        decided, notes = _decide_values_streaming(src, nodata, values, tile, src_path, pool,
+                                                  fast)
         sha_job = pool.submit(sha256_file, src_path)  # needed at the end only
         n_valid = 0
         any_depth = False
@@ -382,8 +452,10 @@ def write_geometric_tiled(src_path, out_path, values: str = "auto", crs=None, ti
             ) as dst:
                 wins = list(_windows(rows, cols, tile))
 
+                buffers = _TileBuffers()
+
                 def job(win):
-                    return _tile_job(src, win, rows, cols, nodata, decided, res)
+                    return _tile_job(src, win, rows, cols, nodata, decided, res, buffers, fast)
 
                 done = _prefetched(pool, job, wins)
                 for (r0, c0, h, w), (out, n, found) in zip(

@@ -376,3 +376,113 @@ def test_save_writes_the_same_layout_and_values(tmp_path, crop_features):
         assert fa.descriptions == tuple(NAMES) and fa.tags() == fb.tags()
     assert np.array_equal(_bits(FeatureRaster.load(a).data), _bits(crop_features.data))
     assert np.array_equal(_bits(FeatureRaster.load(b).data), _bits(crop_features.data))
+
+
+# ---------------------------------------------------------------------- compiled passes
+def _force(monkeypatch, compiled_on: bool):
+    """Run the compiled passes on every grid (or none), whatever its size."""
+    from auvmission.features import compiled
+
+    if compiled_on:
+        monkeypatch.setattr(compiled, "MIN_CELLS", 0)
+    else:
+        monkeypatch.setattr(compiled, "AVAILABLE", False)
+
+
+def _awkward_depths(dtype):
+    """Depths with holes, infinities, flat patches, huge and tiny values (float32-exact)."""
+    rng = np.random.default_rng(11)
+    z = 40 + np.cumsum(rng.normal(0, 0.4, (97, 83)), axis=1)
+    z[rng.random(z.shape) < 0.03] = np.nan
+    z[20:26, 30:37] = 12.5          # exactly flat: slope 0, aspect 0
+    z[5, 5], z[9, 60] = np.inf, -np.inf
+    z[50, 50] = 3.0e38              # overflows float32 in the Horn sums
+    z[60, 20] = 1e-30
+    return z.astype(dtype)
+
+
+needs_numba = pytest.mark.skipif(
+    not __import__("auvmission.features.compiled", fromlist=["x"]).AVAILABLE,
+    reason="numba is not installed")
+
+
+@needs_numba
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_compiled_bands_equal_numpy_bit_for_bit(monkeypatch, dtype):
+    grids = [_awkward_depths(dtype), Bathymetry.open(CROP).depth.astype(dtype),
+             _awkward_depths(dtype)[3:-2, 4:-1:1],          # a view, not C-contiguous
+             np.full((3, 3), 7.0, dtype=dtype)]
+    for z in grids:
+        with monkeypatch.context() as m:
+            _force(m, True)
+            fast = geometric_arrays(z, 5.0, 4.0)
+        with monkeypatch.context() as m:
+            _force(m, False)
+            slow = geometric_arrays(z, 5.0, 4.0)
+        assert np.array_equal(np.isnan(fast), np.isnan(slow))
+        keep = ~np.isnan(slow)
+        assert np.array_equal(_bits(fast)[keep], _bits(slow)[keep])  # infinities included
+
+
+@needs_numba
+def test_compiled_streaming_equals_numpy_streaming(tmp_path, monkeypatch):
+    # the read (nodata, land, negation), the values scan and the tiles, compiled and not
+    z = _relief((150, 130), seed=9)
+    z[:4, :6] = 2.0                     # land
+    z[10, 10:14] = 0.0                  # the waterline: not a depth
+    z[70, 70] = np.inf
+    src = _write(tmp_path / "z.tif", z, nodata=-9999.0)
+    nan_only = _write(tmp_path / "n.tif", z)  # no nodata value: NaN cells flagged in the notes
+    for path in (src, nan_only):
+        infos, data = [], []
+        for on in (True, False):
+            with monkeypatch.context() as m:
+                _force(m, on)
+                out = tmp_path / f"{path.stem}_{on}.tif"
+                infos.append(write_geometric_tiled(path, out, tile=48, progress=False))
+                data.append(FeatureRaster.load(out).data)
+        assert infos[0] == {**infos[1], "path": infos[0]["path"]}
+        assert np.array_equal(_bits(data[0]), _bits(data[1]))
+        ref = geometric_features(Bathymetry.open(path))
+        assert np.array_equal(_bits(data[0]), _bits(ref.data))
+        assert infos[0]["valid_cells"] == int(ref.valid.sum())
+
+
+@needs_numba
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("nodata", [-9999.0, None, float("nan"), 0.1, -1e40])
+def test_compiled_scan_counts_equal_numpy(dtype, nodata):
+    from auvmission.features import geometric as g
+
+    rng = np.random.default_rng(3)
+    a = rng.normal(-10, 30, (40, 50)).astype(dtype)
+    a[:3] = -9999.0
+    a[5, :4] = np.nan
+    a[6, 0], a[6, 1] = np.inf, -np.inf
+    a[7, :5] = np.asarray(0.1, dtype=dtype)  # 0.1 is not a float32: compared in the array's dtype
+
+    class Src:
+        def read(self, band, window):
+            return a
+
+    win = (0, 0) + a.shape
+    with np.errstate(over="ignore"):
+        fast, nan_fast = g._scan_window(Src(), win, nodata, fast=True)
+        slow, nan_slow = g._scan_window(Src(), win, nodata, fast=False)
+    assert fast == slow and nan_fast == nan_slow
+    assert nan_fast == (nodata is None)
+
+
+def test_compiled_passes_are_used_where_they_pay(monkeypatch):
+    import sys
+
+    from auvmission.features import compiled
+
+    monkeypatch.setattr(compiled, "AVAILABLE", False)
+    assert not compiled.use_for(10 ** 9)
+    monkeypatch.setattr(compiled, "AVAILABLE", True)
+    monkeypatch.delitem(sys.modules, "numba", raising=False)
+    assert not compiled.use_for(1000)                    # not worth loading numba for
+    assert compiled.use_for(compiled.MIN_CELLS)
+    monkeypatch.setitem(sys.modules, "numba", object())  # already loaded: no cost left
+    assert compiled.use_for(1000)
