@@ -5,6 +5,10 @@ Items (``../shared/FORMATS.md``), all built from pymavlink's enums:
   the surface (frame ``MAV_FRAME_GLOBAL``, z 0); ``current`` is 1 there only.
 - ``MAV_CMD_DO_CHANGE_SPEED`` (param1 1, param2 speed, param3 -1) right after the first
   ``NAV_WAYPOINT`` (ArduSub 4.1.2 ignores it before that one) and wherever the speed changes.
+  ArduPilot's mission engine (``AP_Mission::advance_current_nav_cmd``) runs the DO items between
+  two NAV items when the first of the two is reached, just before it starts the second: a change
+  written before waypoint k sets the speed of the leg to k. The leg to the first waypoint keeps
+  the speed the vehicle starts the mission with (its ``WPNAV_SPEED``), which no item can set.
 - depth legs: ``MAV_CMD_NAV_WAYPOINT`` in ``MAV_FRAME_GLOBAL_RELATIVE_ALT`` with z = -depth;
   altitude legs: frame ``MAV_FRAME_GLOBAL_TERRAIN_ALT`` with z = +altitude, only for a vehicle
   whose profile has ``terrain_frame``; param2 is the acceptance radius (the waypoint tolerance).
@@ -19,8 +23,8 @@ Items (``../shared/FORMATS.md``), all built from pymavlink's enums:
 Readers accept QGroundControl, MAVProxy and pymavlink files (6 decimals, ``#`` comment lines
 that pymavlink writes; QGroundControl's frame 2 on DO_ commands). The home is the start; ``NAV_LOITER_*`` are read as waypoints (their hold
 is not part of a Mission), ``NAV_TAKEOFF``, ``NAV_DELAY`` and ``DO_SET_SERVO`` are skipped; a
-commanded speed applies from that item on (NaN before the first; one right after the first
-waypoint, where the writer puts it, applies to the leg to it, as ArduSub runs it). Kinds are not
+commanded speed applies from that item on (NaN before the first; the leg to the first waypoint,
+which flies at the vehicle's own speed, is given the speed commanded right after it). Kinds are not
 stored: the first waypoint is the transit (the descent), the rest survey legs, a final
 ``NAV_LAND`` the end; in a file with camera commands the legs flown before the camera first
 starts and after it last stops are transits, and each leg is imaged where the trigger distance in
@@ -230,8 +234,8 @@ def _mission_from_items(home, items, source, fmt, notes):
                 continue
             speed = p[1]
             if len(records) == 1 and not math.isfinite(records[0]["speed_m_s"]):
-                # ArduSub runs the DO_ items after a NAV item while flying to it: a speed change
-                # right after the first waypoint applies to the leg to it
+                # the leg to the first waypoint flies at the vehicle's own speed (WPNAV_SPEED),
+                # which the file does not hold: the first commanded speed stands in for it
                 records[0]["speed_m_s"] = speed
             continue
         if cmd in CMD_SKIPPED:
