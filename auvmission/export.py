@@ -36,7 +36,8 @@ def export_plan(plan, vehicle, bathymetry, path, fmt=None, vertical_mode=None, f
                 overwrite=False, field=None, **writer_opts) -> ExportResult:
     """Turn ``plan`` into ``vehicle``'s mission, replay it, and write it to ``path``.
 
-    ``field``: the operating area and no-go zones the gate checks (default: the plan's own).
+    ``field``: the operating area and no-go zones the gate checks (default: the plan's own); a
+    QGroundControl ``.plan`` also carries them as its geofence.
     The mission is written only when the validator passes it (warnings allowed) or ``force``;
     otherwise :class:`ValidationFailed` (exit code 3) carries the report. Nothing is written
     unless everything before the write succeeded, and the write is atomic.
@@ -51,12 +52,14 @@ def export_plan(plan, vehicle, bathymetry, path, fmt=None, vertical_mode=None, f
         vertical_mode = "depth"
     mission = Mission.from_plan(plan, vehicle, bathymetry, vertical_mode=vertical_mode)
     formats.check_vehicle_can_take(mission, name, vehicle)
+    if field is None and hasattr(plan, "field_geometry"):
+        field = plan.field_geometry()
+    if "field" in entry.options and field is not None and not field.empty:
+        writer_opts = {"field": field, **writer_opts}  # a .plan carries them as its geofence
     text = formats.write_text(mission, name, vehicle, **writer_opts)
     findings = lint_text(text, name, vehicle) if entry.vehicle_loads else []
     # Replay what the vehicle will actually load: the file's own numbers, read back.
     reread = entry.read_text(text, str(path))
-    if field is None and hasattr(plan, "field_geometry"):
-        field = plan.field_geometry()
     report = validate(reread, bathymetry, vehicle, format_findings=findings, source=str(path),
                       field=field)
     if not report.passed and not force:

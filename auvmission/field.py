@@ -31,7 +31,6 @@ import shapely
 from scipy import ndimage
 from shapely.geometry import MultiPolygon, Point, Polygon, mapping, shape
 from shapely.ops import nearest_points, unary_union
-from shapely.ops import transform as shp_transform
 
 from .errors import InputError
 from .geo import from_lonlat, to_lonlat
@@ -69,6 +68,15 @@ class Zone:
 
     name: str
     geometry: object  # shapely Polygon or MultiPolygon, projected
+
+
+def _reproject(geom, fn):
+    """``geom`` with every vertex moved by ``fn(x, y) -> (x', y')`` (arrays, all at once)."""
+    def move(xy):
+        x, y = fn(xy[:, 0], xy[:, 1])
+        return np.column_stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float)])
+
+    return shapely.transform(geom, move)
 
 
 @dataclass
@@ -212,7 +220,7 @@ class FieldGeometry:
     def to_record(self) -> dict:
         """JSON-safe record (lon/lat GeoJSON geometries) for a plan file."""
         def ll(g):
-            return mapping(shp_transform(lambda x, y, z=None: to_lonlat(self.crs, x, y), g))
+            return mapping(_reproject(g, lambda x, y: to_lonlat(self.crs, x, y)))
 
         return {
             "area": None if self.area is None else ll(self.area),
@@ -225,7 +233,7 @@ class FieldGeometry:
     @classmethod
     def from_record(cls, rec: dict, crs, buffer_m=None) -> "FieldGeometry":
         def proj(g):
-            return shp_transform(lambda x, y, z=None: from_lonlat(crs, x, y), shape(g))
+            return _reproject(shape(g), lambda x, y: from_lonlat(crs, x, y))
 
         return cls(crs=crs, area=None if not rec.get("area") else proj(rec["area"]),
                    zones=tuple(Zone(z.get("name") or f"zone {i + 1}", proj(z["geometry"]))
@@ -328,6 +336,37 @@ def _qgc_fence(obj, src):
     return out
 
 
+def qgc_geofence(field: "FieldGeometry | None") -> dict:
+    """A QGroundControl ``.plan`` ``geoFence`` of ``field``: the operating area as inclusion
+    polygons (one per part; its holes as exclusion polygons) and every no-go zone as exclusion
+    polygons (one per part), vertices [lat, lon] in degrees, as :func:`read_area` and
+    :func:`read_zones` read them back. QGroundControl polygons have no holes: a hole in a zone
+    is left out, so the written zone covers it too (the fence forbids more, never less). Circles
+    come from projected geometry, so they are written as the polygons the checks used.
+    ``{"circles": [], "polygons": [], "version": 2}`` without a field."""
+    polygons = []
+
+    def parts(g):
+        return list(g.geoms) if isinstance(g, MultiPolygon) else [g]
+
+    def ring(coords, inclusion):
+        xy = np.asarray(coords, dtype=float)[:-1]  # QGroundControl does not repeat the first
+        lon, lat = to_lonlat(field.crs, xy[:, 0], xy[:, 1])
+        polygons.append({"inclusion": inclusion, "version": 1,
+                         "polygon": [[round(float(a), 9), round(float(o), 9)]
+                                     for a, o in zip(lat, lon)]})
+
+    if field is not None and field.area is not None:
+        for part in parts(field.area):
+            ring(part.exterior.coords, True)
+            for hole in part.interiors:
+                ring(hole.coords, False)
+    for zone in (field.zones if field is not None else ()):
+        for part in parts(zone.geometry):
+            ring(part.exterior.coords, False)
+    return {"circles": [], "polygons": polygons, "version": 2}
+
+
 def _read(path):
     p = Path(path)
     if not p.exists():
@@ -403,6 +442,23 @@ def field_geometry(crs, area=None, avoid=None, buffer_m=0.0) -> FieldGeometry:
     return FieldGeometry(crs=crs, area=area_geom, zones=tuple(zones), buffer_m=buffer_m,
                          area_source=None if area_geom is None else str(area),
                          zones_source=", ".join(sources) or None)
+
+
+def plan_geofence_field(path, crs, buffer_m=0.0) -> FieldGeometry | None:
+    """The field geometry a QGroundControl ``.plan`` carries in its geofence (inclusion
+    polygons and circles: the operating area; exclusions: no-go zones), or None when the file
+    is not a .plan or its geofence is empty."""
+    p, obj = _read(path)
+    if not _is_qgc(obj):
+        return None
+    items = _qgc_fence(obj, p)
+    if not items:
+        return None
+    inside = [_to_projected(it, crs, p) for it in items if it[2]]
+    zones = [Zone(it[0], _to_projected(it, crs, p)) for it in items if not it[2]]
+    return FieldGeometry(crs=crs, area=unary_union(inside) if inside else None, zones=tuple(zones),
+                         buffer_m=buffer_m, area_source=str(p) if inside else None,
+                         zones_source=str(p) if zones else None)
 
 
 def nearest_clear_point(fg: FieldGeometry, xy, need_m: float):

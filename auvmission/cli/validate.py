@@ -35,10 +35,11 @@ from .common import (
               "that opens offline and prints.")
 @click.option("--area", default=None, metavar="POLYGON",
               help="Operating area (GeoJSON polygon, or a QGroundControl .plan's inclusion "
-              "fence) the track, turn arcs included, must stay in. Default for a plan: its own.")
+              "fence) the track, turn arcs included, must stay in. Default for a plan: its own; "
+              "for a QGroundControl .plan mission: its geofence.")
 @click.option("--avoid", multiple=True, metavar="ZONES",
               help="No-go zones (GeoJSON polygons, or a .plan's exclusion fence); repeatable. "
-              "Default for a plan: its own.")
+              "Default for a plan: its own; for a QGroundControl .plan mission: its geofence.")
 @click.option("--avoid-buffer", type=float, default=None, metavar="M",
               help="Clearance kept from the no-go zones (m). Default: the plan's, else the "
               "vehicle's zone_buffer_m.")
@@ -60,7 +61,7 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
     """
     from .. import formats
     from ..errors import InputError
-    from ..field import field_geometry
+    from ..field import field_geometry, plan_geofence_field
     from ..io import atomic_write, check_output
     from ..mission import Mission
     from ..plan import SurveyPlan, is_survey_plan, plan_bathymetry
@@ -91,6 +92,12 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
         mission = formats.read(mission_file, fmt=fmt)
         bathy = bathymetry_for_mission(mission, bathy_path, values=values, crs=raster_crs)
         field = given_field(bathy.crs, prof.zone_buffer_m)
+        if field is None and str(mission_file).lower().endswith(".plan"):
+            field = plan_geofence_field(mission_file, bathy.crs, prof.zone_buffer_m)
+            if field is not None:
+                click.echo(f"checked against the geofence of {mission_file}: "
+                           f"{'an operating area' if field.area is not None else 'no area'}, "
+                           f"{len(field.zones)} no-go zone(s) (--area/--avoid replace it)")
         report = validate_file(mission_file, bathy, prof, fmt=fmt, mission=mission, field=field)
     click.echo(report.to_text())
     if json_path:

@@ -167,13 +167,19 @@ def waypoints_text(home, items, home_frame=FRAME_GLOBAL) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_plan(mission: Mission, vehicle=None) -> str:
+def write_plan(mission: Mission, vehicle=None, field=None) -> str:
+    """QGroundControl .plan JSON of ``mission``; with ``field`` (a
+    :class:`~auvmission.field.FieldGeometry`) its geofence holds the operating area and the
+    no-go zones (:func:`~auvmission.field.qgc_geofence`)."""
+    from ..field import qgc_geofence
+
     home, items = mission_items(mission, vehicle)
-    return plan_text(home, items, vehicle)
+    return plan_text(home, items, vehicle, fence=qgc_geofence(field))
 
 
-def plan_text(home, items, vehicle=None) -> str:
-    """QGroundControl .plan JSON of ``home`` and ``items``, as :func:`waypoints_text`."""
+def plan_text(home, items, vehicle=None, fence=None) -> str:
+    """QGroundControl .plan JSON of ``home`` and ``items``, as :func:`waypoints_text`; ``fence``
+    the ``geoFence`` object (default: empty)."""
     speeds = [p[1] for f, c, p in items if c == CMD_SPEED]
     cruise = float(getattr(vehicle, "cruise_speed_m_s", 0.0) or (speeds[0] if speeds else 1.0))
     out_items = []
@@ -184,7 +190,7 @@ def plan_text(home, items, vehicle=None) -> str:
                           "frame": int(frame), "params": ps, "type": "SimpleItem"})
     doc = {
         "fileType": "Plan",
-        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        "geoFence": fence or {"circles": [], "polygons": [], "version": 2},
         "groundStation": "auvmission",
         "mission": {
             "cruiseSpeed": cruise,
@@ -422,4 +428,5 @@ def read_plan(text: str, source: str = "mission.plan") -> Mission:
 
 MAVLINK = Format("mavlink", (".waypoints",), "MAVLink mission items, QGC WPL 110 text (ArduSub)",
                  write_waypoints, read_waypoints)
-QGC_PLAN = Format("qgc-plan", (".plan",), "QGroundControl .plan JSON (ArduSub)", write_plan, read_plan)
+QGC_PLAN = Format("qgc-plan", (".plan",), "QGroundControl .plan JSON (ArduSub)", write_plan, read_plan,
+                  options=("field",))

@@ -186,3 +186,91 @@ def test_bad_zone_file_is_one_line(site, tmp_path):
     res = run("plan", CROP, "--vehicle", "sparus2", "--budget", 500, "--avoid", p,
               "-o", tmp_path / "p.geojson")
     assert_clean_error(res, "z.geojson", "polygons")
+
+
+@pytest.fixture(scope="module")
+def plan_dive(site):
+    """The field export to a QGroundControl .plan for the BlueROV2: its geofence carries the
+    operating area and the no-go zone."""
+    out = site["folder"] / "dive.plan"
+    res = run("export", site["folder"] / "plan.geojson", "--vehicle", "bluerov2", "-o", out)
+    return out, res
+
+
+def test_plan_export_writes_area_and_zones_as_its_geofence(site, dive, plan_dive, bathy):
+    from shapely.geometry import Polygon
+
+    from auvmission.field import read_area, read_zones
+
+    out, res = plan_dive
+    assert res.exit_code == 0, res.output
+    doc = json.loads(out.read_text())
+    fence = doc["geoFence"]
+    assert fence["version"] == 2 and fence["circles"] == []
+    inclusion = [p for p in fence["polygons"] if p["inclusion"]]
+    exclusion = [p for p in fence["polygons"] if not p["inclusion"]]
+    assert len(inclusion) == 1 and len(exclusion) == 1
+    for p in fence["polygons"]:
+        assert p["version"] == 1 and len(p["polygon"]) >= 3
+        lat, lon = p["polygon"][0]
+        assert 42 < lat < 43 and -71 < lon < -70  # [lat, lon], as QGroundControl lists them
+        assert p["polygon"][0] != p["polygon"][-1]  # the ring is not closed
+    # read back, they are the plan's own area and zone (to a few cm: 9 decimals of a degree,
+    # and the edges between the written vertices drawn straight again)
+    own = SurveyPlan.load(site["folder"] / "plan.geojson").field_geometry()
+    area = read_area(out, bathy.crs)
+    assert area.symmetric_difference(own.area).area < 1e-6 * own.area.area
+    (zone,) = read_zones(out, bathy.crs)
+    z = own.zones[0].geometry
+    assert zone.geometry.symmetric_difference(z).area < 1e-6 * z.area
+    x0, y0 = site["x0"], site["y0"]
+    assert area.symmetric_difference(Polygon(box(x0 + 60, y0 + 60, 880, 880))).area \
+        < 1e-4 * area.area  # and the box the user drew
+
+
+def test_plan_export_without_a_field_has_an_empty_geofence(tmp_path):
+    out = tmp_path / "free.plan"
+    res = run("export", CROP, "--vehicle", "bluerov2", "--budget", 500, "--iterations", 200,
+              "--restarts", 1, "-o", out)
+    assert res.exit_code == 0, res.output
+    assert json.loads(out.read_text())["geoFence"] == {"circles": [], "polygons": [], "version": 2}
+
+
+def test_validate_checks_a_plan_against_its_own_geofence(site, plan_dive, bathy, tmp_path):
+    out, _ = plan_dive
+    res = run("validate", out, "--bathy", CROP, "--vehicle", "bluerov2")
+    assert res.exit_code == 0, res.output
+    assert "geofence of" in res.output and "1 no-go zone(s)" in res.output
+    # the same mission with a zone over its first survey waypoint in the geofence: refused
+    doc = json.loads(out.read_text())
+    wps = [it for it in doc["mission"]["items"] if it["command"] == 16]
+    lat, lon = wps[1]["params"][4], wps[1]["params"][5]
+    d = 0.0004
+    doc["geoFence"]["polygons"].append({"inclusion": False, "version": 1, "polygon": [
+        [lat - d, lon - d], [lat - d, lon + d], [lat + d, lon + d], [lat + d, lon - d]]})
+    bad = tmp_path / "bad.plan"
+    bad.write_text(json.dumps(doc))
+    res = run("validate", bad, "--bathy", CROP, "--vehicle", "bluerov2")
+    assert res.exit_code == 1 and "inside_no_go_zone" in res.output, res.output
+    # --avoid replaces the geofence: with another file's zones only, the new zone is not checked
+    res = run("validate", bad, "--bathy", CROP, "--vehicle", "bluerov2", "--avoid", site["zones"])
+    assert "inside_no_go_zone" not in res.output and "geofence of" not in res.output
+
+
+def test_area_holes_are_written_as_exclusion_polygons(bathy):
+    from shapely.geometry import Polygon
+
+    from auvmission.field import FieldGeometry, Zone, qgc_geofence
+
+    x0, y0, _, _ = bathy.bounds
+    outer = box(x0 + 50, y0 + 50, 800, 800)
+    hole = box(x0 + 300, y0 + 300, 100, 100)
+    zone_hole = box(x0 + 620, y0 + 620, 20, 20)
+    field = FieldGeometry(crs=bathy.crs, area=Polygon(outer, [hole]),
+                          zones=(Zone("z", Polygon(box(x0 + 600, y0 + 600, 100, 100),
+                                                   [zone_hole])),))
+    fence = qgc_geofence(field)
+    inclusion = [len(p["polygon"]) for p in fence["polygons"] if p["inclusion"]]
+    exclusion = [len(p["polygon"]) for p in fence["polygons"] if not p["inclusion"]]
+    assert inclusion == [4] and exclusion == [4, 4]  # the area's hole, the zone (its hole left out)
+    assert qgc_geofence(None) == {"circles": [], "polygons": [], "version": 2}
