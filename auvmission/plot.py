@@ -272,7 +272,7 @@ def plot_paths(bathy, paths: dict, path, background: str = "depth", clusters=Non
     patches = _draw_background(ax, fig, bathy, background, clusters, n_clusters)
     _map_axes(ax, extent, bathy.crs)
     _scale_bar(ax, extent)
-    _draw_field(ax, field, corridors, points)
+    _draw_field(ax, field, corridors, points, frame=extent)
     _draw_paths(ax, paths, halo_colour="white" if background == "depth" else "black")
     for sev, colour, marker in (("error", "#d62728", "v"), ("warning", "#ff9f1c", "o")):
         pts = np.array([(x, y) for x, y, sv in (marks or ()) if sv == sev], dtype=float)
@@ -309,29 +309,51 @@ def _polygons(geom):
     return [np.asarray(p.exterior.coords) for p in polys if hasattr(p, "exterior")]
 
 
-def _draw_field(ax, field, corridors, points):
+def _draw_field(ax, field, corridors, points, frame=None):
     """No-go zones (red, hatched; their buffer dashed), the operating area (black outline),
-    the drift corridors (translucent) and the launch/recovery points."""
+    the drift corridors (translucent) and the launch/recovery points. With ``frame`` (xmin,
+    xmax, ymin, ymax: the part of the map shown), the legend names only what shows in it."""
+    import shapely
     from matplotlib.patches import Polygon as MplPolygon
 
+    box = None if frame is None else shapely.box(frame[0], frame[2], frame[1], frame[3])
+
+    def shown(ring, filled):
+        if box is None:
+            return True
+        g = shapely.Polygon(ring) if filled else shapely.LineString(ring)
+        return bool(g.intersects(box))
+
+    def labeller(text, filled):
+        """A label for the first ring that shows in the frame, None for the others."""
+        done = []
+
+        def label(ring):
+            if done or not shown(ring, filled):
+                return None
+            done.append(True)
+            return text
+        return label
+
     for name, geom in (corridors or {}).items():
-        for i, ring in enumerate(_polygons(geom)):
+        label = labeller(f"drift corridor ({name})", True)
+        for ring in _polygons(geom):
             ax.add_patch(MplPolygon(ring, closed=True, fc="#ffd54f", ec="#b8860b", lw=0.6,
-                                    alpha=0.35, zorder=3,
-                                    label=None if i else f"drift corridor ({name})"))
+                                    alpha=0.35, zorder=3, label=label(ring)))
     if field is not None:
-        for i, ring in enumerate(_polygons(field.forbidden)):
+        label = labeller("no-go zone", True)
+        for ring in _polygons(field.forbidden):
             ax.add_patch(MplPolygon(ring, closed=True, fc="#d62728", ec="#8b0000", lw=1.0,
-                                    alpha=0.45, hatch="//", zorder=4,
-                                    label=None if i else "no-go zone"))
+                                    alpha=0.45, hatch="//", zorder=4, label=label(ring)))
         if field.forbidden is not None and field.buffer_m > 0:
             buffered = field.forbidden.buffer(field.buffer_m)
-            for i, ring in enumerate(_polygons(buffered)):
+            label = labeller(f"zone buffer ({field.buffer_m:g} m)", False)
+            for ring in _polygons(buffered):
                 ax.plot(ring[:, 0], ring[:, 1], color="#8b0000", lw=0.9, ls="--", zorder=4,
-                        label=None if i else f"zone buffer ({field.buffer_m:g} m)")
-        for i, ring in enumerate(_polygons(field.area)):
-            ax.plot(ring[:, 0], ring[:, 1], color="black", lw=1.4, zorder=4,
-                    label=None if i else "operating area")
+                        label=label(ring))
+        label = labeller("operating area", False)
+        for ring in _polygons(field.area):
+            ax.plot(ring[:, 0], ring[:, 1], color="black", lw=1.4, zorder=4, label=label(ring))
     for label, xy in (points or {}).items():
         ax.plot([xy[0]], [xy[1]], marker="P", ms=12, color="#ff7f0e", mec="black", zorder=7,
                 ls="none", label=label)

@@ -139,15 +139,20 @@ def _map(report, bathymetry, vehicle, field):
         title=f"{report.verdict}: {name} over the bathymetry", overwrite=True))
 
 
-def _profile(report):
+def _profile(report, png=None):
+    """The dive profile as a data: URI: drawn here, or the bytes of ``png`` (the same figure,
+    already drawn by ``validate --profile``)."""
+    if png is not None:
+        return "data:image/png;base64," + base64.b64encode(Path(png).read_bytes()).decode("ascii")
     return _png_data(lambda p: plot_profile(report, p, overwrite=True))
 
 
 # ------------------------------------------------------------------------------ the page
 def render(report, bathymetry=None, vehicle=None, field=None, mission_path=None,
-           made_at=None) -> str:
+           made_at=None, profile_png=None) -> str:
     """The HTML text of the pre-dive report of ``report`` (a :class:`~auvmission.findings.Report`
-    with its replayed profile)."""
+    with its replayed profile). ``profile_png``: the dive profile :func:`plot_profile` already
+    drew for this report, embedded instead of drawing it again."""
     d = report.to_dict()
     made_at = made_at or _dt.datetime.now(_dt.timezone.utc)
     stamp = made_at.strftime("%Y-%m-%d %H:%M:%S UTC")
@@ -178,7 +183,7 @@ def render(report, bathymetry=None, vehicle=None, field=None, mission_path=None,
                      "with the drift corridor, the operating area and no-go zones, and the "
                      "findings marked (errors red, warnings orange).</figcaption></figure>")
     if report.profile is not None:
-        parts.append(f'<figure><img alt="dive profile" src="{_profile(report)}">'
+        parts.append(f'<figure><img alt="dive profile" src="{_profile(report, profile_png)}">'
                      "<figcaption>The dive profile along track: seafloor, vehicle depth and "
                      "altitude, findings marked.</figcaption></figure>")
     parts.append('<div class="page2">')
@@ -207,9 +212,9 @@ def render(report, bathymetry=None, vehicle=None, field=None, mission_path=None,
 
 
 def write_report(path, report, bathymetry=None, vehicle=None, field=None, mission_path=None,
-                 overwrite=False, made_at=None):
+                 overwrite=False, made_at=None, profile_png=None):
     """Write :func:`render`'s page to ``path`` atomically."""
-    text = render(report, bathymetry, vehicle, field, mission_path, made_at)
+    text = render(report, bathymetry, vehicle, field, mission_path, made_at, profile_png)
     with atomic_write(path, overwrite) as fh:
         fh.write(text)
     return path

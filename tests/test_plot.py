@@ -148,3 +148,33 @@ def test_profile(problem, paths, tmp_path):
     m = Mission.from_plan(plan, problem.vehicle, problem.bathymetry)
     report = validate(m, problem.bathymetry, problem.vehicle)
     check_png(plot.plot_profile(report, tmp_path / "profile.png"))
+
+
+def test_legend_names_only_the_zones_and_area_in_the_frame(problem, paths, tmp_path, monkeypatch):
+    from shapely.geometry import box
+
+    from auvmission.field import FieldGeometry, Zone
+
+    legends = []
+
+    def keep(fig, path, overwrite):
+        legends.append([t.get_text() for ax in fig.axes if ax.get_legend()
+                        for t in ax.get_legend().get_texts()])
+        plot._plt().close(fig)
+        return path
+
+    monkeypatch.setattr(plot, "_save", keep)
+    x0, y0, x1, y1 = problem.bathymetry.bounds
+    near = Zone("near", box(x0 + 50, y0 + 50, x0 + 120, y0 + 120))
+    far = Zone("far", box(x1 - 120, y1 - 120, x1 - 50, y1 - 50))
+    area = box(x0 + 10, y0 + 10, x1 - 10, y1 - 10)
+    corner = (x0, x0 + 200, y0, y0 + 200)      # shows the near zone and the area's corner
+    middle = (x0 + 250, x0 + 300, y0 + 250, y0 + 300)  # inside the area, no zone
+    for zones, view in (((far,), corner), ((near, far), corner), ((near,), middle)):
+        field = FieldGeometry(crs=problem.bathymetry.crs, area=area, zones=zones, buffer_m=5.0)
+        plot.plot_paths(problem.bathymetry, {}, tmp_path / "m.png", field=field, view=view)
+    far_only, both, inside = legends
+    assert "no-go zone" not in far_only and "operating area" in far_only
+    assert not any(t.startswith("zone buffer") for t in far_only)
+    assert "no-go zone" in both and any(t.startswith("zone buffer") for t in both)
+    assert "no-go zone" not in inside and "operating area" not in inside

@@ -137,3 +137,18 @@ def test_every_key_of_the_report_is_rendered(site, crop_path):
     check_page(text, extended(), dive, crop_path)
     page = lhtml.fromstring(text).text_content()
     assert "energy" in page and "battery_wh" in page and "trigger_m" in page
+
+
+def test_report_embeds_the_profile_validate_drew(site, crop_path, tmp_path):
+    import base64
+
+    from lxml import html as lhtml
+
+    _, _, bad = site
+    out, png = tmp_path / "report.html", tmp_path / "profile.png"
+    res = run("validate", bad, "--bathy", crop_path, "--vehicle", "bluerov2", "--profile", png,
+              "--report", out)
+    assert res.exit_code == 1, res.output
+    srcs = [img.get("src") for img in lhtml.fromstring(out.read_text()).iter("img")
+            if img.get("alt") == "dive profile"]
+    assert srcs == ["data:image/png;base64," + base64.b64encode(png.read_bytes()).decode("ascii")]

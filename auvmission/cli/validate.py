@@ -113,6 +113,6 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
         from ..report import write_report
 
         write_report(report_path, report, bathy, prof, field, mission_path=mission_file,
-                     overwrite=overwrite)
+                     overwrite=overwrite, profile_png=profile_path)
         click.echo(f"pre-dive report written to {report_path}")
     sys.exit(0 if report.passed else 1)
