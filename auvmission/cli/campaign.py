@@ -10,6 +10,7 @@ from .common import (
     PlannerCommand,
     area_option,
     campaign_field_options,
+    check_planner,
     crs_option,
     echo_warnings,
     handle_errors,
@@ -77,11 +78,9 @@ def campaign(bathy, vehicle, dives, budget, launch, recover, recover_radius, avo
     from ..campaign import DEFAULT_UNCERTAINTY_WEIGHT
     from ..errors import InputError, ValidationFailed
     from ..pipeline import build_problem, parse_params, parse_point
-    from ..planners import planner_names
 
     kw = parse_params(params)
-    if planner not in planner_names():
-        raise InputError(f"--planner {planner!r}: choose one of {', '.join(planner_names())}")
+    check_planner(planner)
     if uncertainty_weight is not None and labels is None:
         raise InputError("--uncertainty-weight applies with --labels; give the labels CSV")
     if launch and candidates:

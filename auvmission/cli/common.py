@@ -141,30 +141,62 @@ def field_options(func):
     ])
 
 
-def planning_options(func):
+#: Help texts of the planning options that differ with the command: ``plan`` makes one plan,
+#: ``export`` plans in one step before writing, ``campaign`` plans several dives.
+_PLANNING_SCOPES = {
+    "plan": ("", "Seconds of planning in all, shared by the restarts (anytime).",
+             "Independent starts; the best by M_K is kept.", "Seed of every random choice."),
+    "one-step": ("One-step export: ", "Seconds of planning in all, shared by the restarts "
+                 "(anytime).", "Independent starts; the best by M_K is kept.",
+                 "Seed of every random choice."),
+    "dive": ("", "Seconds of planning per dive, shared by the restarts (anytime).",
+             "Independent starts per dive; the best by the objective is kept.",
+             "Seed of every random choice (dive k plans with seed + k - 1)."),
+}
+
+
+def check_planner(name: str) -> None:
+    """An InputError naming the planners unless ``name`` is one of them."""
+    from ..errors import InputError
+    from ..planners import planner_names
+
+    names = planner_names()
+    if name not in names:
+        raise InputError(f"--planner {name!r}: choose one of {', '.join(names)}")
+
+
+def planning_options(func=None, *, scope: str = "dive"):
     """``--planner``, ``--features``, ``--iterations``, ``--time-limit``, ``--restarts``,
-    ``--expansion``, ``--seed`` and ``--param``: how each plan is made, as ``plan`` takes
-    them (for the commands that plan several dives)."""
+    ``--expansion``, ``--seed`` and ``--param``: how a plan is made, the same options for every
+    command that plans (``scope``: ``"plan"``, ``"one-step"`` for export, ``"dive"`` for the
+    commands that plan several dives; only the wording of the help differs)."""
+    if func is None:
+        return lambda f: planning_options(f, scope=scope)
+    pre, time_help, restarts_help, seed_help = _PLANNING_SCOPES[scope]
+
+    def say(text):
+        return pre + (text[0].lower() + text[1:] if pre and text[:2] != "'g" else text)
+
     opts = [
         click.option("--planner", default="rrt", show_default=True,
-                     help="rrt, mcts, templates, transect or tsp."),
+                     help=say("rrt, mcts, templates, transect or tsp.")),
         click.option("--features", "features", default="geometric", show_default=True,
-                     help="'geometric' (slope, aspect, TRI, depth), 'encoded' (an autoencoder "
-                     "trained on this site) or a feature raster from `auvmission features`."),
+                     help=say("'geometric' (slope, aspect, TRI, depth), 'encoded' (an "
+                              "autoencoder trained on this site, cached), a feature raster from "
+                              "`auvmission features`, or an encoder model (.pt).")),
         click.option("--iterations", type=int, default=None,
-                     help="Iterations per start (templates: candidates). Default: the "
-                     "planner's own (10000; templates 1000) unless --time-limit is given."),
-        click.option("--time-limit", type=float, default=None,
-                     help="Seconds of planning per dive, shared by the restarts (anytime)."),
+                     help=say("Iterations per start (templates: candidates). Default: the "
+                              "planner's own (10000; templates 1000) unless --time-limit is "
+                              "given.")),
+        click.option("--time-limit", type=float, default=None, help=say(time_help)),
         click.option("--restarts", type=int, default=3, show_default=True,
-                     help="Independent starts per dive; the best by the objective is kept."),
+                     help=say(restarts_help)),
         click.option("--expansion", type=float, default=None,
-                     help="Expansion distance (m). Default: budget/25, at least 4 cells, at "
-                     "most the vehicle's longest leg."),
-        click.option("--seed", type=int, default=0, show_default=True,
-                     help="Seed of every random choice (dive k plans with seed + k - 1)."),
+                     help=say("Expansion distance (m). Default: budget/25, at least 4 cells, "
+                              "at most the vehicle's longest leg.")),
+        click.option("--seed", type=int, default=0, show_default=True, help=say(seed_help)),
         click.option("--param", "params", multiple=True, metavar="KEY=VALUE",
-                     help="Planner parameter, repeatable (e.g. --param k_nearest=30)."),
+                     help=say("Planner parameter, repeatable (e.g. --param k_nearest=30).")),
     ]
     return _apply(func, opts)
 

@@ -9,11 +9,13 @@ import click
 from .common import (
     PlannerCommand,
     area_option,
+    check_planner,
     crs_option,
     echo_warnings,
     field_options,
     handle_errors,
     overwrite_option,
+    planning_options,
     values_option,
     vehicle_option,
 )
@@ -42,16 +44,7 @@ from .common import (
               "file (verdict, map, dive profile, findings, vehicle limits, SHA-256 of the file and "
               "the bathymetry) that opens offline and prints.")
 @click.option("--budget", type=float, default=None, help="One-step export: distance budget (m).")
-@click.option("--planner", default="rrt", show_default=True, help="One-step export: planner.")
-@click.option("--iterations", type=int, default=None, help="One-step export: iterations per start "
-              "(default: the planner's own, 10000; templates 1000).")
-@click.option("--time-limit", type=float, default=None, help="One-step export: seconds of planning.")
-@click.option("--restarts", type=int, default=3, show_default=True,
-              help="One-step export: independent starts; the best by M_K is kept.")
-@click.option("--seed", type=int, default=0, show_default=True, help="One-step export: seed.")
-@click.option("--features", "features", default="geometric", show_default=True,
-              help="One-step export: geometric, encoded (an autoencoder trained on BATHY, cached), "
-              "a feature raster from `auvmission features`, or an encoder model .pt.")
+@planning_options(scope="one-step")
 @click.option("--plan-out", default=None, type=click.Path(dir_okay=False),
               help="One-step export: also save the plan (GeoJSON) here.")
 @field_options
@@ -61,9 +54,9 @@ from .common import (
 @overwrite_option
 @handle_errors
 def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, force, report_path,
-           budget,
-           planner, iterations, time_limit, restarts, seed, features, plan_out, launch, recover,
-           recover_radius, avoid, avoid_buffer, area, values, raster_crs, overwrite):
+           budget, planner, features, iterations, time_limit, restarts, expansion, seed, params,
+           plan_out, launch, recover, recover_radius, avoid, avoid_buffer, area, values,
+           raster_crs, overwrite):
     """Write SOURCE as VEHICLE's mission file, after replaying it against the bathymetry.
 
     SOURCE is a survey plan (.geojson from `auvmission plan`; its bathymetry is found from the
@@ -108,15 +101,18 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
         if budget is None:
             raise InputError(f"{source}: not a plan (.geojson); for a one-step export from "
                              "bathymetry give --budget (m) and --planner")
-        from ..pipeline import build_problem, run_planner
+        from ..pipeline import build_problem, parse_params, run_planner
 
+        check_planner(planner)
+        kw = parse_params(params)
         problem = build_problem(source, prof, budget, features=features, area=area,
                                 values=values, crs=raster_crs, seed=seed, launch=launch,
                                 recover=recover, recover_radius_m=recover_radius,
-                                avoid=list(avoid) or None, avoid_buffer_m=avoid_buffer)
+                                expansion_m=expansion, avoid=list(avoid) or None,
+                                avoid_buffer_m=avoid_buffer)
         echo_warnings(problem.warnings)
         _, plan = run_planner(problem, planner, iterations=iterations, time_limit=time_limit,
-                              restarts=restarts, seed=seed, params={}, progress=True)
+                              restarts=restarts, seed=seed, params=kw, progress=True)
         bathy = problem.bathymetry
         if plan_out:
             plan.save(plan_out, overwrite=overwrite)

@@ -7,11 +7,13 @@ import click
 from .common import (
     PlannerCommand,
     area_option,
+    check_planner,
     crs_option,
     echo_warnings,
     field_options,
     handle_errors,
     overwrite_option,
+    planning_options,
     values_option,
     vehicle_option,
 )
@@ -35,31 +37,14 @@ def _pair(text, what):
 @vehicle_option()
 @click.option("--budget", type=float, required=True,
               help="Distance budget of the survey in metres (the plan is never longer).")
-@click.option("--planner", default="rrt", show_default=True,
-              help="rrt, mcts, templates, transect or tsp.")
-@click.option("--features", "features", default="geometric", show_default=True,
-              help="'geometric' (slope, aspect, TRI, depth), 'encoded' (an autoencoder trained on "
-              "this site) or a feature raster from `auvmission features`.")
 @click.option("--start", default=None, metavar="E,N",
               help="The launch in the raster's CRS (metres): another spelling of --launch.")
 @click.option("--start-latlon", default=None, metavar="LAT,LON",
               help="The launch in WGS 84 degrees: another spelling of --launch.")
 @field_options
-@click.option("--iterations", type=int, default=None,
-              help="Iterations per start (templates: candidates). Default: the planner's own "
-              "(10000; templates 1000) unless --time-limit is given.")
-@click.option("--time-limit", type=float, default=None,
-              help="Seconds of planning in all, shared by the restarts (anytime).")
-@click.option("--restarts", type=int, default=3, show_default=True,
-              help="Independent starts; the best by M_K is kept.")
-@click.option("--expansion", type=float, default=None,
-              help="Expansion distance (m). Default: budget/25, at least 4 cells, at most the "
-              "vehicle's longest leg.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of every random choice.")
+@planning_options(scope="plan")
 @click.option("--habitat", default=None, type=click.Path(dir_okay=False),
               help="Habitat label GeoTIFF: adds M_H (habitat classes visited) to the summary.")
-@click.option("--param", "params", multiple=True, metavar="KEY=VALUE",
-              help="Planner parameter, repeatable (e.g. --param k_nearest=30).")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
               help="Plan file to write (.geojson).")
 @area_option
@@ -78,15 +63,10 @@ def plan(bathy, vehicle, budget, planner, features, start, start_latlon, launch,
     from ..heldout import held_out_fits, summarise
     from ..io import check_output
     from ..pipeline import build_problem, parse_params, run_planner
-    from ..planners import planner_names
 
     check_output(output, overwrite)
     kw = parse_params(params)
-    names = planner_names()
-    if planner not in names:
-        from ..errors import InputError
-
-        raise InputError(f"--planner {planner!r}: choose one of {', '.join(names)}")
+    check_planner(planner)
     s = _pair(start, "--start") if start is not None else None
     ll = _pair(start_latlon, "--start-latlon") if start_latlon is not None else None
     problem = build_problem(bathy, vehicle, budget, features=features, area=area, values=values,

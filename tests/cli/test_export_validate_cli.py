@@ -184,6 +184,23 @@ def test_one_step_export_from_the_bathymetry(crop, tmp_path):
     assert_ok(run("validate", out, "--bathy", crop, "--vehicle", "sparus2"))
 
 
+def test_one_step_export_takes_every_planning_option_plan_takes(crop, tmp_path):
+    # the same option set as `plan` (one declaration): --expansion and --param reach the planner
+    out, plan_out = tmp_path / "dive.xml", tmp_path / "plan.geojson"
+    res = run("export", crop, "--vehicle", "sparus2", "--budget", 600, "--planner", "rrt",
+              "--iterations", 200, "--restarts", 1, "--expansion", 30, "--param", "k_nearest=7",
+              "--plan-out", plan_out, "-o", out)
+    assert_ok(res)
+    plan = SurveyPlan.load(plan_out)
+    assert plan.params["expansion_m"] == 30 and plan.params["k_nearest"] == 7
+    bad = tmp_path / "bad.xml"
+    assert_refused(run("export", crop, "--vehicle", "sparus2", "--budget", 600, "--planner",
+                       "astar", "-o", bad), 2, "choose one of")
+    assert_refused(run("export", crop, "--vehicle", "sparus2", "--budget", 600, "--param",
+                       "no_such=1", "--iterations", 50, "-o", bad), 2, "no_such")
+    assert not bad.exists()
+
+
 @pytest.mark.parametrize("vehicle, name, extra, expected", [
     ("bluerov2", "d.xml", ["--format", "csv"], "csv"),        # --format beats the extension
     ("sparus2", "d.csv", ["--format", "cola2-v1"], "cola2-v1"),
