@@ -40,6 +40,7 @@ import math
 from pymavlink import mavutil
 
 from ..errors import MissionFormatError
+from ..field import qgc_geofence
 from ..mission import Mission
 from ..payload import leg_imaging, trigger_spacing_m
 from ._common import Format, check_lat_lon, fail, stem
@@ -171,8 +172,6 @@ def write_plan(mission: Mission, vehicle=None, field=None) -> str:
     """QGroundControl .plan JSON of ``mission``; with ``field`` (a
     :class:`~auvmission.field.FieldGeometry`) its geofence holds the operating area and the
     no-go zones (:func:`~auvmission.field.qgc_geofence`)."""
-    from ..field import qgc_geofence
-
     home, items = mission_items(mission, vehicle)
     return plan_text(home, items, vehicle, fence=qgc_geofence(field))
 
