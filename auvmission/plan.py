@@ -41,7 +41,7 @@ class SurveyPlan:
     bathymetry_crs: str | None = None
     #: the bathymetry's path relative to the plan file's folder, as read from a saved plan
     bathymetry_relative: str | None = None
-    #: sentences on what the bathymetry cannot resolve (see ``problem.check_resolution``)
+    #: sentences on what the bathymetry cannot resolve (see ``resolution.check_resolution``)
     warnings: list = field(default_factory=list)
     #: "survey" or "transit" per leg (None: every leg a survey leg)
     leg_kinds: list | None = None

@@ -93,3 +93,38 @@ def test_no_package_import_hidden_in_a_function():
         for func, target in _imports(m)[1]:
             hidden.append(f"{m}.{func} imports {target}")
     assert hidden == []
+
+
+def test_light_commands_do_not_load_the_compiled_kernels(tmp_path):
+    """`auvmission --help`, `info` and `export` of a saved plan start without numba (whose
+    import and first compiled call take about half a second): checked in a fresh interpreter."""
+    import subprocess
+    import sys
+
+    from click.testing import CliRunner
+
+    from auvmission.cli.main import cli
+
+    root = PKG.parent
+    crop = root / "tests" / "data" / "duxbury_hull_5m_200x200.tif"
+    plan = tmp_path / "plan.geojson"
+    res = CliRunner().invoke(cli, ["plan", str(crop), "--vehicle", "bluerov2", "--budget", "400",
+                                   "--iterations", "100", "--restarts", "1", "-o", str(plan)])
+    assert res.exit_code == 0, res.output
+    code = (
+        "import sys\n"
+        "from click.testing import CliRunner\n"
+        "from auvmission.cli.main import cli\n"
+        "crop, plan, out = sys.argv[1:]\n"
+        "for args in (['--help'], ['info', crop], ['export', plan, '--vehicle', 'bluerov2',\n"
+        "                                          '-o', out]):\n"
+        "    res = CliRunner().invoke(cli, args)\n"
+        "    assert res.exit_code == 0, res.output\n"
+        "print('numba' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code, str(crop), str(plan),
+                          str(tmp_path / "dive.waypoints")], capture_output=True, text=True,
+                         timeout=120, cwd=root)
+    assert out.returncode == 0, out.stderr
+    assert (tmp_path / "dive.waypoints").exists()
+    assert out.stdout.strip() == "False"

@@ -71,7 +71,7 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
     from ..field import field_geometry
     from ..io import check_output
     from ..plan import SurveyPlan, plan_bathymetry
-    from ..problem import check_resolution
+    from ..resolution import check_resolution
     from ..vehicle import load_vehicle
 
     prof = load_vehicle(vehicle)

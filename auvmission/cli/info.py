@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import click
 
-from ..problem import budgets_served
 from .common import area_option, crs_option, handle_errors, values_option
 
 
@@ -14,6 +13,8 @@ def _row(key: str, value) -> str:
 
 def describe(bathy) -> list[str]:
     """The lines ``info`` prints for a loaded :class:`~auvmission.bathymetry.Bathymetry`."""
+    from ..resolution import budgets_served
+
     xres, yres = bathy.res
     x0, y0, x1, y1 = bathy.bounds
     lon, lat = bathy.xy_to_lonlat([x0, x1], [y0, y1])
