@@ -292,8 +292,14 @@ def plot_paths(bathy, paths: dict, path, background: str = "depth", clusters=Non
         handles += [p for p, _ in patches]
         labels += [lab for _, lab in patches]
     if handles:
-        ax.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.11), fontsize=8,
-                  framealpha=0.95, ncol=min(len(handles), 6), borderaxespad=0.0)
+        from matplotlib.transforms import offset_copy
+
+        # below the tick labels and the axis label whatever the figure's height: a fixed
+        # distance under the axes, not a fraction of their height
+        under = offset_copy(ax.transAxes, fig=fig, y=-0.62, units="inches")
+        ax.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.0),
+                  bbox_transform=under, fontsize=8, framealpha=0.95,
+                  ncol=min(len(handles), 6), borderaxespad=0.0)
     if title is None:
         title = "planned paths over the " + ("bathymetry" if background == "depth"
                                              else "feature-space clusters")
