@@ -315,51 +315,53 @@ def _polygons(geom):
     return [np.asarray(p.exterior.coords) for p in polys if hasattr(p, "exterior")]
 
 
+def _first_shown(rings, frame, filled) -> int | None:
+    """Index of the first of ``rings`` that shows in ``frame`` (xmin, xmax, ymin, ymax; None:
+    the whole map), as an area (``filled``) or as a line; None when none does."""
+    if frame is None:
+        return 0 if rings else None
+    import shapely
+
+    box = shapely.box(frame[0], frame[2], frame[1], frame[3])
+    for i, ring in enumerate(rings):
+        g = shapely.Polygon(ring) if filled else shapely.LineString(ring)
+        if g.intersects(box):
+            return i
+    return None
+
+
 def _draw_field(ax, field, corridors, points, frame=None):
     """No-go zones (red, hatched; their buffer dashed), the operating area (black outline),
     the drift corridors (translucent) and the launch/recovery points. With ``frame`` (xmin,
-    xmax, ymin, ymax: the part of the map shown), the legend names only what shows in it."""
-    import shapely
+    xmax, ymin, ymax: the part of the map shown), the legend names only what shows in it: each
+    kind is labelled on the first of its rings in the frame."""
     from matplotlib.patches import Polygon as MplPolygon
 
-    box = None if frame is None else shapely.box(frame[0], frame[2], frame[1], frame[3])
-
-    def shown(ring, filled):
-        if box is None:
-            return True
-        g = shapely.Polygon(ring) if filled else shapely.LineString(ring)
-        return bool(g.intersects(box))
-
-    def labeller(text, filled):
-        """A label for the first ring that shows in the frame, None for the others."""
-        done = []
-
-        def label(ring):
-            if done or not shown(ring, filled):
-                return None
-            done.append(True)
-            return text
-        return label
-
     for name, geom in (corridors or {}).items():
-        label = labeller(f"drift corridor ({name})", True)
-        for ring in _polygons(geom):
+        rings = _polygons(geom)
+        first = _first_shown(rings, frame, True)
+        for i, ring in enumerate(rings):
             ax.add_patch(MplPolygon(ring, closed=True, fc="#ffd54f", ec="#b8860b", lw=0.6,
-                                    alpha=0.35, zorder=3, label=label(ring)))
+                                    alpha=0.35, zorder=3,
+                                    label=f"drift corridor ({name})" if i == first else None))
     if field is not None:
-        label = labeller("no-go zone", True)
-        for ring in _polygons(field.forbidden):
+        rings = _polygons(field.forbidden)
+        first = _first_shown(rings, frame, True)
+        for i, ring in enumerate(rings):
             ax.add_patch(MplPolygon(ring, closed=True, fc="#d62728", ec="#8b0000", lw=1.0,
-                                    alpha=0.45, hatch="//", zorder=4, label=label(ring)))
+                                    alpha=0.45, hatch="//", zorder=4,
+                                    label="no-go zone" if i == first else None))
         if field.forbidden is not None and field.buffer_m > 0:
-            buffered = field.forbidden.buffer(field.buffer_m)
-            label = labeller(f"zone buffer ({field.buffer_m:g} m)", False)
-            for ring in _polygons(buffered):
+            rings = _polygons(field.forbidden.buffer(field.buffer_m))
+            first = _first_shown(rings, frame, False)
+            for i, ring in enumerate(rings):
                 ax.plot(ring[:, 0], ring[:, 1], color="#8b0000", lw=0.9, ls="--", zorder=4,
-                        label=label(ring))
-        label = labeller("operating area", False)
-        for ring in _polygons(field.area):
-            ax.plot(ring[:, 0], ring[:, 1], color="black", lw=1.4, zorder=4, label=label(ring))
+                        label=f"zone buffer ({field.buffer_m:g} m)" if i == first else None)
+        rings = _polygons(field.area)
+        first = _first_shown(rings, frame, False)
+        for i, ring in enumerate(rings):
+            ax.plot(ring[:, 0], ring[:, 1], color="black", lw=1.4, zorder=4,
+                    label="operating area" if i == first else None)
     for label, xy in (points or {}).items():
         ax.plot([xy[0]], [xy[1]], marker="P", ms=12, color="#ff7f0e", mec="black", zorder=7,
                 ls="none", label=label)

@@ -175,7 +175,7 @@ def planning_options(func=None, *, scope: str = "dive"):
     pre, time_help, restarts_help, seed_help = _PLANNING_SCOPES[scope]
 
     def say(text):
-        return pre + (text[0].lower() + text[1:] if pre and text[:2] != "'g" else text)
+        return pre + text[0].lower() + text[1:] if pre else text
 
     opts = [
         click.option("--planner", default="rrt", show_default=True,

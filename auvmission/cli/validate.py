@@ -92,7 +92,7 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
         mission = formats.read(mission_file, fmt=fmt)
         bathy = bathymetry_for_mission(mission, bathy_path, values=values, crs=raster_crs)
         field = given_field(bathy.crs, prof.zone_buffer_m)
-        if field is None and str(mission_file).lower().endswith(".plan"):
+        if field is None and mission.source_format == "qgc-plan":
             field = plan_geofence_field(mission_file, bathy.crs, prof.zone_buffer_m)
             if field is not None:
                 click.echo(f"checked against the geofence of {mission_file}: "

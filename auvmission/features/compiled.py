@@ -185,6 +185,11 @@ def _jit(fn):
 DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
 
 
+def runs(fast: bool, dtype) -> bool:
+    """Whether a pass asked to be ``fast`` runs compiled on an array of ``dtype``."""
+    return bool(fast) and AVAILABLE and np.dtype(dtype) in DTYPES
+
+
 def horn_tri(z: np.ndarray, r0: int, n: int, out: np.ndarray, oi: int, oj: int,
              kx, ky, tiny) -> tuple[np.ndarray, int]:
     """The cells of the ``n`` windows rows ``r0 ..`` of ``z`` (C-contiguous float32 or float64

@@ -153,7 +153,7 @@ def _compute_interior(z: np.ndarray, out: np.ndarray, xres: float, yres: float,
     threads = _n_threads() if threads is None else threads
     oi, oj = at
     fast = compiled.use_for(z.size) if fast is None else fast
-    if fast and compiled.AVAILABLE and z.dtype in compiled.DTYPES:
+    if compiled.runs(fast, z.dtype):
         z = np.ascontiguousarray(z)
 
         def work(strip):
@@ -249,7 +249,7 @@ def _read_depth_into(src, out, r0, c0, nodata, decided, fast: bool = False) -> b
 
     h, w = out.shape
     raw = src.read(1, window=Window(c0, r0, w, h))
-    if fast and compiled.AVAILABLE and raw.dtype in compiled.DTYPES:
+    if compiled.runs(fast, raw.dtype):
         return compiled.to_depth(raw, out, decided == "elevation", nodata)
     out[...] = raw                                           # to float64, exact
     if decided == "elevation":
@@ -283,7 +283,7 @@ def _scan_window(src, win, nodata, fast: bool = False):
 
     r0, c0, h, w = win
     a = src.read(1, window=Window(c0, r0, w, h))
-    if fast and compiled.AVAILABLE and a.dtype in compiled.DTYPES:
+    if compiled.runs(fast, a.dtype):
         n, neg, deep, lo, hi, has_nan = compiled.scan_counts(a, nodata, DRYING_MAX_M)
         return ValueStats(n, neg, deep, lo, hi), has_nan and nodata is None
     ok = np.isfinite(a)

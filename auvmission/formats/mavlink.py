@@ -178,7 +178,7 @@ def write_plan(mission: Mission, vehicle=None, field=None) -> str:
 
 def plan_text(home, items, vehicle=None, fence=None) -> str:
     """QGroundControl .plan JSON of ``home`` and ``items``, as :func:`waypoints_text`; ``fence``
-    the ``geoFence`` object (default: empty)."""
+    the ``geoFence`` object (default: an empty one)."""
     speeds = [p[1] for f, c, p in items if c == CMD_SPEED]
     cruise = float(getattr(vehicle, "cruise_speed_m_s", 0.0) or (speeds[0] if speeds else 1.0))
     out_items = []
@@ -189,7 +189,7 @@ def plan_text(home, items, vehicle=None, fence=None) -> str:
                           "frame": int(frame), "params": ps, "type": "SimpleItem"})
     doc = {
         "fileType": "Plan",
-        "geoFence": fence or {"circles": [], "polygons": [], "version": 2},
+        "geoFence": qgc_geofence(None) if fence is None else fence,
         "groundStation": "auvmission",
         "mission": {
             "cruiseSpeed": cruise,
