@@ -41,6 +41,8 @@ RULES = {
                                    "is that close"),
     "payload_switching": (WARNING, "the imaging payload is off over a survey leg or on over a "
                                    "transit"),
+    "camera_trigger": (WARNING, "a camera command the vehicle's firmware cannot run, or reads "
+                                "as a different trigger distance"),
     "imaging_altitude": (WARNING, "over an imaged leg the altitude leaves the band where the "
                                   "images overlap and are usable"),
 }

@@ -92,6 +92,9 @@ class MissionWaypoint:
     eta_s: float = 0.0
     imaging: bool | None = None
     actions: tuple = ()
+    #: the camera trigger distance a MAVLink file commands over the leg that ends here, as
+    #: written (the firmware's reading of it is :func:`auvmission.payload.firmware_trigger_distance_m`)
+    trigger_distance_m: float | None = None
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -200,6 +203,7 @@ class Mission:
                 speed_m_s=float(r.get("speed_m_s", math.nan)),
                 tolerance_m=float(r.get("tolerance_m", math.nan)), kind=r.get("kind", "survey"),
                 imaging=r.get("imaging"), actions=tuple(r.get("actions", ())),
+                trigger_distance_m=r.get("trigger_distance_m"),
             )
             for r, lo, la, xx, yy in zip(records, lon, lat, x, y)
         ]

@@ -20,6 +20,20 @@ Images along one run of consecutive imaged legs: one at its start (MAVLink ``par
 trigger now) and one every trigger spacing after it; the imaged seafloor area is the union of the
 footprints of those images (shapely; on one leg they share a heading and overlap, so they form one
 rectangle), so crossings are not counted twice.
+
+What really triggers the camera is the profile's ``camera_control``
+(:data:`~auvmission.vehicle.CAMERA_CONTROLS`), and the numbers follow it:
+
+* ``autopilot`` (ArduPilot's camera library): the trigger distance is taken as whole metres
+  (``AP_Camera::set_trigger_distance(uint32_t)``; a written 0.9998 becomes 0, which switches
+  distance triggering off and leaves only the one image taken at once). The spacing is the one
+  the overlap needs rounded down to whole metres, so the overlap still holds; a file's own
+  distances are counted as the firmware truncates them (:func:`firmware_trigger_distance_m`).
+* ``interval``: the camera's own timer takes ``image_rate_hz`` images a second over the whole
+  dive, transits included, whatever the mission says: along the track one every ``speed /
+  rate`` metres (the footprints and the area); the validator, which knows the dive's duration,
+  counts them in time (the stops at waypoints, the dive and the surfacing take images too).
+* ``none``: no images.
 """
 
 from __future__ import annotations
@@ -27,6 +41,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from .errors import VehicleError
 
 #: Rounding slack (m) when counting images along a run.
 _EPS_M = 1e-6
@@ -39,13 +55,40 @@ def footprint_m(payload, altitude_m: float) -> tuple[float, float]:
             2.0 * h * math.tan(math.radians(payload.fov_across_deg) / 2.0))
 
 
-def trigger_spacing_m(payload, vehicle) -> float:
-    """Distance between consecutive images (m): the profile's fixed trigger distance, else the
-    widest spacing that keeps the overlap at the survey altitude."""
+def overlap_spacing_m(payload, vehicle) -> float:
+    """The profile's fixed trigger distance, else the widest spacing that keeps the overlap at
+    the survey altitude (m)."""
     if payload.trigger_distance_m is not None:
         return float(payload.trigger_distance_m)
     along, _ = footprint_m(payload, vehicle.survey_altitude_m)
     return along * (1.0 - payload.overlap_pct / 100.0)
+
+
+def firmware_trigger_distance_m(param1: float) -> float:
+    """The trigger distance ArduPilot's camera library uses for a ``DO_SET_CAM_TRIGG_DIST``
+    param1: float32 on the wire, converted to whole metres toward zero (0 switches distance
+    triggering off)."""
+    v = float(np.float32(param1))
+    return float(math.trunc(v)) if math.isfinite(v) and v > 0 else 0.0
+
+
+def trigger_spacing_m(payload, vehicle) -> float:
+    """Distance between consecutive images as the vehicle really takes them (m): for the
+    autopilot's camera library the overlap spacing rounded down to whole metres (the profile
+    loader refuses one under 1 m), for the camera's own timer the distance flown at cruise speed
+    between two images, else the overlap spacing."""
+    d = overlap_spacing_m(payload, vehicle)
+    control = getattr(payload, "camera_control", "actions")
+    if control == "autopilot":
+        whole = math.floor(d + 1e-9)
+        if whole < 1:
+            raise VehicleError(f"images {d:.4f} m apart cannot be commanded: the autopilot's camera "
+                               "library triggers at whole metres (at least 1 m); lower the "
+                               "payload's overlap_pct or raise the survey altitude")
+        return float(whole)
+    if control == "interval":
+        return float(vehicle.cruise_speed_m_s) / float(payload.image_rate_hz)
+    return d
 
 
 def min_valid_altitude_m(payload, vehicle) -> float:
@@ -54,13 +97,44 @@ def min_valid_altitude_m(payload, vehicle) -> float:
     return trigger_spacing_m(payload, vehicle) / k
 
 
+def leg_spacing_m(mission, vehicle, imaged) -> np.ndarray | float:
+    """The trigger spacing over each leg of ``mission`` (the leg that ends at waypoint k, k >= 1)
+    as the vehicle will really take images: the camera's timer at each leg's speed, the file's
+    own trigger distances as the autopilot's camera library truncates them (inf where that is
+    0: only the image taken at once), else the profile's spacing for every leg."""
+    payload = vehicle.payload
+    control = getattr(payload, "camera_control", "actions")
+    wps = mission.waypoints
+    if control == "interval":
+        speeds = np.array([w.speed_m_s if w.speed_m_s and math.isfinite(w.speed_m_s) and
+                           w.speed_m_s > 0 else vehicle.cruise_speed_m_s for w in wps[1:]], float)
+        return speeds / float(payload.image_rate_hz)
+    written = [getattr(w, "trigger_distance_m", None) for w in wps[1:]]
+    if control == "autopilot" and any(d is not None for d in written):
+        out = np.full(len(written), np.inf)
+        for k, d in enumerate(written):
+            t = firmware_trigger_distance_m(d) if d is not None else 0.0
+            if t > 0:
+                out[k] = t
+        return out
+    return trigger_spacing_m(payload, vehicle)
+
+
 def leg_imaging(mission, vehicle) -> np.ndarray:
     """Whether the payload is on over the leg that ends at each waypoint (index 0: False).
 
-    The mission's own ``imaging`` flags where it has them; else the payload's start and stop
+    A camera on its own timer is on over every leg, one nobody triggers over none; else the
+    mission's own ``imaging`` flags where it has them; else the payload's start and stop
     actions among the waypoints' actions (run on arrival, COLA2); else off everywhere.
     """
     wps = mission.waypoints
+    control = getattr(getattr(vehicle, "payload", None), "camera_control", "actions")
+    if control in ("interval", "none"):
+        # the camera's own timer runs the whole dive; a camera nobody triggers takes nothing
+        out = np.full(len(wps), control == "interval")
+        if len(wps):
+            out[0] = False
+        return out
     flags = [w.imaging for w in wps]
     if any(f is not None for f in flags):
         out = np.array([bool(f) for f in flags])
@@ -83,11 +157,14 @@ def leg_imaging(mission, vehicle) -> np.ndarray:
     return out
 
 
-def imaging_summary(xy, imaged, payload, vehicle, altitude_m: float | None = None) -> dict:
+def imaging_summary(xy, imaged, payload, vehicle, altitude_m: float | None = None,
+                    spacing_m=None) -> dict:
     """Images, imaged length and imaged seafloor area of a track.
 
     ``xy``: (n, 2) waypoints in metres; ``imaged``: n - 1 flags, one per leg. The footprint is
-    taken at ``altitude_m`` (default: the survey altitude).
+    taken at ``altitude_m`` (default: the survey altitude). ``spacing_m``: the trigger spacing,
+    one for every leg or one per leg (inf: no image after the one at the start of a run;
+    default: :func:`trigger_spacing_m`).
     """
     import shapely
 
@@ -95,7 +172,10 @@ def imaging_summary(xy, imaged, payload, vehicle, altitude_m: float | None = Non
     imaged = np.asarray(imaged, dtype=bool).reshape(-1)
     h = float(vehicle.survey_altitude_m if altitude_m is None else altitude_m)
     along, across = footprint_m(payload, h)
-    spacing = trigger_spacing_m(payload, vehicle)
+    spacing = trigger_spacing_m(payload, vehicle) if spacing_m is None else spacing_m
+    per_leg = np.ndim(spacing) > 0
+    if per_leg:
+        spacing = np.asarray(spacing, dtype=float).reshape(-1)
     seg = np.diff(xy, axis=0)
     length = np.hypot(seg[:, 0], seg[:, 1]) if len(xy) > 1 else np.zeros(0)
     moving = imaged & (length > 0)
@@ -113,17 +193,34 @@ def imaging_summary(xy, imaged, payload, vehicle, altitude_m: float | None = Non
         n_runs += 1
         run = np.arange(k, j + 1)
         run = run[length[run] > 0]
-        cum = np.concatenate([[0.0], np.cumsum(length[run])])
-        at = np.arange(0.0, cum[-1] + _EPS_M, spacing)
-        leg = np.clip(np.searchsorted(cum, at, side="right") - 1, 0, len(run) - 1)
-        f = (at - cum[leg]) / length[run][leg]
+        if per_leg:
+            # in units of images: each leg holds length / spacing of them; one at every whole
+            # number from the run's start (none after the first where the spacing is inf)
+            w = length[run] / spacing[run]
+            cum = np.concatenate([[0.0], np.cumsum(w)])
+            at = np.arange(0.0, np.floor(cum[-1] + _EPS_M) + 0.5, 1.0)
+            leg = np.clip(np.searchsorted(cum, at, side="right") - 1, 0, len(run) - 1)
+            f = np.where(w[leg] > 0, (at - cum[leg]) / np.where(w[leg] > 0, w[leg], 1.0), 0.0)
+            f = np.clip(f, 0.0, 1.0)
+        else:
+            cum = np.concatenate([[0.0], np.cumsum(length[run])])
+            at = np.arange(0.0, cum[-1] + _EPS_M, spacing)
+            leg = np.clip(np.searchsorted(cum, at, side="right") - 1, 0, len(run) - 1)
+            f = (at - cum[leg]) / length[run][leg]
         centres.append(xy[run][leg] + seg[run][leg] * f[:, None])
         legs_of.append(run[leg])
         k = j + 1
+    if per_leg:
+        on_legs = spacing[moving] if moving.any() else spacing
+        finite = on_legs[np.isfinite(on_legs)]
+        shown = float(finite.min()) if finite.size else float("inf")
+    else:
+        shown = float(spacing)
     out = {
         "footprint_along_m": along,
         "footprint_across_m": across,
-        "trigger_spacing_m": spacing,
+        "trigger_spacing_m": shown,
+        "camera_control": getattr(payload, "camera_control", "actions"),
         "imaged_runs": n_runs,
         "imaged_length_m": float(length[moving].sum()),
         "images": 0,
@@ -160,9 +257,23 @@ def plan_imaging(plan, vehicle) -> dict | None:
     return out
 
 
+#: How each camera control takes its images, for the summaries.
+_HOW = {
+    "autopilot": "by the autopilot's camera library",
+    "interval": "by the camera's own timer, the whole dive",
+}
+
+
 def describe(summary: dict) -> str:
     """One line for the CLI summaries."""
+    control = summary.get("camera_control", "actions")
+    if control == "none":
+        return "no images: the profile's camera is not triggered (camera_control none)"
+    d = summary["trigger_spacing_m"]
+    every = (f"one every {d:.2f} m" if d is not None and math.isfinite(d) else
+             "distance triggering off: one image at each start")
+    how = _HOW.get(control)
     return (f"{summary['images']} images over {summary['imaged_length_m']:.0f} m, "
             f"{summary['imaged_area_m2']:.0f} m2 of seafloor (footprint "
-            f"{summary['footprint_along_m']:.2f} x {summary['footprint_across_m']:.2f} m, one "
-            f"every {summary['trigger_spacing_m']:.2f} m)")
+            f"{summary['footprint_along_m']:.2f} x {summary['footprint_across_m']:.2f} m, {every}"
+            + (f", {how})" if how else ")"))

@@ -65,7 +65,7 @@ from .geo import from_lonlat, to_lonlat
 from .io import jsonable
 from .energy import dive_energy
 from .legs import n_steps
-from .payload import imaging_summary, leg_imaging, min_valid_altitude_m
+from .payload import imaging_summary, leg_imaging, leg_spacing_m, min_valid_altitude_m
 
 __all__ = ["ERROR", "RULES", "WARNING", "Finding", "Profile", "Report", "bathymetry_for_mission",
            "validate", "validate_file"]
@@ -223,10 +223,15 @@ def validate(mission, bathymetry, vehicle, format_findings=None, source=None,
     imaged = leg_imaging(mission, vehicle)
     imaging = None
     if vehicle.payload is not None:
-        findings += _payload_findings(place, vehicle, kinds, imaged, leg_len, xy, cum)
-        findings += _imaging_altitude_findings(place, vehicle, imaged, s, px, py, leg, altitude,
-                                               known & underwater)
-        imaging = imaging_summary(xy, imaged[1:], vehicle.payload, vehicle)
+        if vehicle.payload.triggered_by_mission:  # a timer or no trigger: nothing to switch
+            findings += _payload_findings(place, vehicle, kinds, imaged, leg_len, xy, cum)
+        if vehicle.payload.camera_control != "none":
+            findings += _imaging_altitude_findings(place, vehicle, imaged, s, px, py, leg,
+                                                   altitude, known & underwater)
+        # counted as the vehicle will really take them (the camera's timer, the firmware's
+        # whole metres of the file's own trigger distances)
+        imaging = imaging_summary(xy, imaged[1:], vehicle.payload, vehicle,
+                                  spacing_m=leg_spacing_m(mission, vehicle, imaged))
 
     # --- totals, duration and energy
     vertical = float(np.abs(np.diff(depth)).sum())
@@ -237,6 +242,11 @@ def validate(mission, bathymetry, vehicle, format_findings=None, source=None,
     timing = _dive_time(wps, xy, leg_len, s, leg, depth, speeds, groups, vehicle, turn_findings)
     duration = timing["duration_s"]
     imaging_s = float((leg_len / speeds[1:])[imaged[1:]].sum()) if imaging is not None else 0.0
+    if imaging is not None and vehicle.payload.camera_control == "interval":
+        # the camera and its lights run the whole dive, and its timer counts in time: the
+        # stops at waypoints, the dive and the surfacing take images too
+        imaging_s = float(duration)
+        imaging["images"] = int(math.floor(duration * vehicle.payload.image_rate_hz + 1e-9)) + 1
     power = dive_energy(vehicle, duration, imaging_s)
     usable = vehicle.usable_endurance_m
     if power["margin_pct"] < -1e-9:

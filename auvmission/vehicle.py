@@ -46,9 +46,10 @@ File layout::
     image_rate_hz = 2.0              # or trigger_distance_m (one of the two)
     max_altitude_m = 6.0             # images above this altitude are unusable
     power_w = 20.0                   # optional (default 0): extra draw while imaging
+    camera_control = "actions"       # how the camera is really triggered (CAMERA_CONTROLS)
     start_actions = [{ id = "/sparus2/bag_recorder/enable_logs" }]   # COLA2 vehicles
     stop_actions = [{ id = "/sparus2/bag_recorder/disable_logs" }]
-    # mavlink_command = "DO_SET_CAM_TRIGG_DIST"                      # MAVLink vehicles
+    # mavlink_command = "DO_SET_CAM_TRIGG_DIST"   # MAVLink vehicles, camera_control = "autopilot"
 """
 
 from __future__ import annotations
@@ -105,10 +106,31 @@ _PAYLOAD_NUMBERS = {
     "image_rate_hz": ("Hz", "image_rate", 0.0, True),
     "trigger_distance_m": ("m", "trigger_distance", 0.0, True),
 }
-_PAYLOAD_KEYS = set(_PAYLOAD_NUMBERS) | {"mavlink_command", "start_actions", "stop_actions"}
+_PAYLOAD_KEYS = set(_PAYLOAD_NUMBERS) | {"mavlink_command", "start_actions", "stop_actions",
+                                         "camera_control"}
 #: MAVLink commands that start and stop the camera, and the software that runs them in a
-#: mission (README, "Switching the payload"): ArduSub runs DO_SET_CAM_TRIGG_DIST in AUTO.
+#: mission (README, "Switching the payload"): ArduPilot's camera library runs
+#: DO_SET_CAM_TRIGG_DIST in AUTO, where the firmware was built with it.
 MAVLINK_CAMERA_COMMANDS = ("DO_SET_CAM_TRIGG_DIST",)
+#: How a camera is really triggered (``[payload] camera_control``):
+#:
+#: * ``actions``: the mission's start and stop actions switch it (COLA2);
+#: * ``autopilot``: the autopilot's camera library, by a trigger distance the mission commands
+#:   (ArduPilot: ``DO_SET_CAM_TRIGG_DIST``, taken as whole metres);
+#: * ``mission``: the mission file says where to image (CSV's ``imaged`` column), the vehicle's
+#:   own software reads it;
+#: * ``interval``: the camera's own timer, ``image_rate_hz`` images a second from before the dive
+#:   to after the surfacing, whatever the mission says (no mission command);
+#: * ``none``: no survey images are taken.
+CAMERA_CONTROLS = ("actions", "autopilot", "mission", "interval", "none")
+#: The camera controls each vehicle software family can have; the first is the default where
+#: the profile does not say (MAVLink profiles must say: the official ArduSub build has no
+#: camera library, so no default is safe).
+_CAMERA_CONTROLS_BY_FAMILY = {
+    "cola2": ("actions", "interval", "none"),
+    "mavlink": ("autopilot", "interval", "none"),
+    "csv": ("mission", "interval", "none"),
+}
 _ENDURANCE = {
     "endurance_m": ("m", "endurance", 0.0, True),
     "endurance_h": ("h", "endurance", 0.0, True),
@@ -147,6 +169,14 @@ class PayloadSpec:
     mavlink_command: str | None = None  # MAVLink vehicles
     start_actions: tuple[ActionSpec, ...] = ()  # COLA2 vehicles
     stop_actions: tuple[ActionSpec, ...] = ()
+    #: how the camera is really triggered: one of :data:`CAMERA_CONTROLS`
+    camera_control: str = "actions"
+
+    @property
+    def triggered_by_mission(self) -> bool:
+        """Whether the mission switches the camera (start/stop actions, trigger commands or the
+        file's own flags): only then do the survey legs alone get imaged."""
+        return self.camera_control in ("actions", "autopilot", "mission")
 
 
 @dataclass(frozen=True)
@@ -282,6 +312,8 @@ class VehicleProfile:
                 ("payload.max_altitude_m", f"{p.max_altitude_m:g}", "m above the seabed"),
                 ("payload.power_w", f"{p.power_w:g}", "W while imaging"),
             ]
+            rows.append(("payload.camera_control", p.camera_control, CAMERA_CONTROL_TEXT[
+                p.camera_control]))
             if p.mavlink_command:
                 rows.append(("payload.mavlink_command", p.mavlink_command, ""))
             for what, acts in (("start_actions", p.start_actions), ("stop_actions", p.stop_actions)):
@@ -608,7 +640,20 @@ def _payload(path, raw, fmt, nums) -> PayloadSpec:
     cmd = raw.get("mavlink_command")
     mav = fmt in ("mavlink", "qgc-plan")
     cola2 = fmt in ("cola2", "cola2-v1")
-    if cmd is not None:
+    control = _camera_control(path, raw, "mavlink" if mav else "cola2" if cola2 else "csv", fmt)
+    spec = _replace(spec, camera_control=control)
+    if control == "autopilot":
+        _whole_metre_spacing(path, spec, nums, need)
+    elif control == "interval" and spec.image_rate_hz is None:
+        raise _err(path, "payload.camera_control", "interval triggering without an image rate",
+                   "give the camera's image_rate_hz (its timer), not a trigger_distance_m")
+    if mav and control != "autopilot":
+        if cmd is not None:
+            raise _err(path, "payload.mavlink_command",
+                       f"a camera command with camera_control = {control!r}",
+                       "remove it: the mission only carries camera commands where the "
+                       'autopilot\'s camera library runs them (camera_control = "autopilot")')
+    elif cmd is not None:
         if not mav:
             raise _err(path, "payload.mavlink_command", f"a MAVLink command for a {fmt} vehicle",
                        "remove it (COLA2 vehicles switch the payload with start_actions / "
@@ -621,8 +666,15 @@ def _payload(path, raw, fmt, nums) -> PayloadSpec:
         spec = _replace(spec, mavlink_command=cmd.strip().upper().removeprefix("MAV_CMD_"))
     elif mav:
         raise _err(path, "payload.mavlink_command", "missing",
-                   'add mavlink_command = "DO_SET_CAM_TRIGG_DIST" (ArduSub runs it in AUTO)')
+                   'add mavlink_command = "DO_SET_CAM_TRIGG_DIST" (what the camera library runs '
+                   'in AUTO)')
     for key in ("start_actions", "stop_actions"):
+        if cola2 and control != "actions":
+            if key in raw:
+                raise _err(path, f"payload.{key}",
+                           f"COLA2 actions with camera_control = {control!r}",
+                           'remove them, or use camera_control = "actions"')
+            continue
         if key in raw and not cola2:
             raise _err(path, f"payload.{key}", f"COLA2 actions for a {fmt} vehicle",
                        "remove it" + (" (MAVLink vehicles use mavlink_command)" if mav else ""))
@@ -635,6 +687,69 @@ def _payload(path, raw, fmt, nums) -> PayloadSpec:
                            "action services do not exist")
             spec = _replace(spec, **{key: acts})
     return spec
+
+
+#: What each camera control means, for ``vehicles show``.
+CAMERA_CONTROL_TEXT = {
+    "actions": "switched by the mission's start/stop actions",
+    "autopilot": "the autopilot's camera library, at the mission's trigger distance (whole m)",
+    "mission": "the mission file's imaged flags, read by the vehicle's software",
+    "interval": "the camera's own timer at image_rate_hz, the whole dive",
+    "none": "no survey images",
+}
+
+
+def _camera_control(path, raw, family, fmt) -> str:
+    """``[payload] camera_control``: how the camera is really triggered on this vehicle."""
+    allowed = _CAMERA_CONTROLS_BY_FAMILY[family]
+    value = raw.get("camera_control")
+    if value is None:
+        if family == "mavlink":
+            raise _err(path, "payload.camera_control", "missing",
+                       'say how the camera is really triggered: "autopilot" (ArduPilot built '
+                       'with the camera library; the official ArduSub 4.1 build has none), '
+                       '"interval" (the camera\'s own timer) or "none"')
+        return allowed[0]
+    if not isinstance(value, str) or value.strip().lower() not in CAMERA_CONTROLS:
+        raise _err(path, "payload.camera_control", f"unknown value {value!r}",
+                   f"use one of: {', '.join(allowed)}")
+    value = value.strip().lower()
+    if value not in allowed:
+        raise _err(path, "payload.camera_control", f"{value!r} is not one a {fmt} vehicle has",
+                   f"use one of: {', '.join(allowed)}")
+    return value
+
+
+def _whole_metre_spacing(path, spec, nums, need):
+    """ArduPilot's camera library takes the trigger distance as whole metres
+    (``AP_Camera::set_trigger_distance(uint32_t)``): the spacing the overlap needs is rounded
+    down to whole metres, and under 1 m it cannot be commanded at all."""
+    if spec.trigger_distance_m is not None:
+        if spec.trigger_distance_m != math.floor(spec.trigger_distance_m):
+            raise _err(path, "payload.trigger_distance_m",
+                       f"{spec.trigger_distance_m:g} m is not a whole number of metres",
+                       "the autopilot's camera library takes whole metres (it would use "
+                       f"{math.floor(spec.trigger_distance_m):g} m): give "
+                       f"{max(math.floor(spec.trigger_distance_m), 1):g}")
+        return
+    if math.floor(need + 1e-9) < 1.0:
+        along_needed = 1.0 / (1.0 - spec.overlap_pct / 100.0)
+        k = 2.0 * math.tan(math.radians(spec.fov_along_deg) / 2.0)
+        overlap_max = 100.0 * (1.0 - 1.0 / (k * nums["survey_altitude_m"]))
+        fixes = [f"raise survey_altitude_m to at least {math.ceil(along_needed / k * 100) / 100:.2f} m"]
+        if overlap_max > 0:
+            fixes.insert(0, f"lower overlap_pct to at most {math.floor(overlap_max * 10) / 10:g} %")
+        raise _err(path, "payload.overlap_pct",
+                   f"the {spec.overlap_pct:g} % overlap needs images {need:.4f} m apart at the "
+                   f"survey altitude, and the autopilot's camera library triggers at whole metres "
+                   "(at least 1 m)", " or ".join(fixes))
+    fastest = nums["cruise_speed_m_s"] / spec.image_rate_hz
+    spacing = math.floor(need + 1e-9)
+    if spacing < fastest - 1e-9:
+        raise _err(path, "payload.image_rate_hz",
+                   f"images every {spacing:g} m at {nums['cruise_speed_m_s']:g} m/s are "
+                   f"{nums['cruise_speed_m_s'] / spacing:.2f} a second, more than the camera's "
+                   f"{spec.image_rate_hz:g}", "lower the cruise speed or use a faster camera")
 
 
 def _param_text(p) -> str:

@@ -24,6 +24,15 @@ def rov():
     return load_vehicle("bluerov2")
 
 
+@pytest.fixture(scope="module")
+def rov_camera():
+    """The shipped BlueROV2 profile for ArduSub built with the camera library (the mission
+    triggers the camera by distance)."""
+    from auvmission.vehicle import load_vehicle
+
+    return load_vehicle("bluerov2-camera")
+
+
 @pytest.fixture(scope="session")
 def crop_path():
     if not CROP.exists():

@@ -226,3 +226,95 @@ def test_demo_bluerov2_dive_duration_within_the_flown_window(demo_dive):
     assert f"margin {t['margin_wh']:.0f} Wh" in text and t["margin_wh"] > 0
     assert f"{t['images']} images over {t['imaged_length_m']:.0f} m" in text
     assert t["energy_wh"] == pytest.approx((133.0 * t["duration_s"] + 30.0 * t["imaging_s"]) / 3600)
+
+
+# ------------------------------------------------------------------ how the camera is triggered
+def test_the_firmware_takes_the_trigger_distance_in_whole_metres():
+    """ArduPilot's camera library: float32 on the wire, then whole metres toward zero
+    (AP_Camera::set_trigger_distance(uint32_t)); seen in SITL: 0.999791 -> no triggering, 1.0 ->
+    one image a metre."""
+    from auvmission.payload import firmware_trigger_distance_m as taken
+
+    assert taken(0.999791) == 0.0 and taken(1.0) == 1.0 and taken(1.999) == 1.0
+    assert taken(2.0) == 2.0 and taken(0.0) == 0.0 and taken(-3.0) == 0.0
+    assert taken(2.99999999) == 3.0  # float32 of it is 3.0
+    assert taken(float("nan")) == 0.0
+
+
+def _camera_file(tmp_path, rov_camera, param1):
+    """A BlueROV2 dive over flat 30 m water written for the camera library, with param1 of the
+    camera's start command replaced (as a hand edit would)."""
+    from auvmission import formats
+
+    pts = [(100, 200, "depth", 28.0), (400, 200, "depth", 28.0), (400, 300, "depth", 28.0)]
+    m = mission(pts, rov_camera)
+    for w in m.waypoints:
+        w.imaging = w.kind == "survey"
+    text = formats.write_text(m, "mavlink", rov_camera)
+    lines = text.splitlines()
+    starts = [i for i, ln in enumerate(lines) if ln.split("\t")[3:4] == ["206"]
+              and float(ln.split("\t")[4]) > 0]
+    assert len(starts) == 1
+    f = lines[starts[0]].split("\t")
+    assert float(f[4]) == 1.0  # the writer's whole metres
+    f[4] = f"{param1:.6f}"
+    lines[starts[0]] = "\t".join(f)
+    p = tmp_path / f"cam_{param1:g}.waypoints"
+    p.write_text("\n".join(lines) + "\n")
+    return p
+
+
+@pytest.mark.parametrize("param1, per_m", [(1.0, 1.0), (2.0, 0.5), (2.7, 0.5), (0.999791, 0.0)])
+def test_images_are_counted_as_the_firmware_takes_them(tmp_path, rov_camera, param1, per_m):
+    from auvmission.validate import validate_file
+
+    b = site(flat(30.0))
+    p = _camera_file(tmp_path, rov_camera, param1)
+    rep = validate_file(p, b, rov_camera)
+    t = rep.totals
+    imaged = 300.0 + 100.0  # the two survey legs
+    assert t["imaged_length_m"] == pytest.approx(imaged, abs=1e-3)  # written to 1e-9 degrees
+    imaged = t["imaged_length_m"]
+    # one image at once (param3 1), then one every whole metre the firmware reads
+    assert t["images"] == int(np.floor(imaged * per_m + 1e-9)) + 1, t["images"]
+    warned = [f for f in rep.findings if f.rule == "camera_trigger"]
+    if param1 in (1.0, 2.0):
+        assert warned == []
+    else:
+        assert len(warned) == 1 and warned[0].severity == "warning"
+        assert ("taken as 0" in warned[0].message) == (per_m == 0.0), warned[0].message
+    assert rep.passed
+
+
+def test_a_camera_on_its_own_timer_images_the_whole_dive_in_time(rov):
+    """The stock BlueROV2: the official ArduSub 4.1 build has no camera library, the camera's
+    own timer takes image_rate_hz stills from the dive to the surfacing, transits included."""
+    from auvmission import formats
+
+    b = site(flat(30.0))
+    pts = [(100, 200, "depth", 28.0), (400, 200, "depth", 28.0), (400, 300, "depth", 28.0)]
+    m = mission(pts, rov)
+    m.waypoints[2].kind = "transit"  # the 300 m leg
+    for w in m.waypoints:
+        w.imaging = w.kind == "survey"
+    assert "\t206\t" not in formats.write_text(m, "mavlink", rov)  # no camera command
+    rep = validate(m, b, rov)
+    t = rep.totals
+    assert rov.payload.camera_control == "interval"
+    assert t["images"] == int(np.floor(t["duration_s"] * rov.payload.image_rate_hz)) + 1
+    assert t["imaging_s"] == pytest.approx(t["duration_s"])
+    # the transit is imaged all the same; nothing to switch, nothing to warn of
+    assert t["imaged_length_m"] == pytest.approx(400.0, abs=1e-3)
+    assert "payload_switching" not in rules(rep)
+    assert "own timer" in rep.to_text()
+
+
+def test_a_camera_nobody_triggers_takes_no_images(rov):
+    b = site(flat(30.0))
+    none = dataclasses.replace(rov, payload=dataclasses.replace(rov.payload,
+                                                                camera_control="none"))
+    m = mission([(100, 200, "depth", 28.0), (400, 200, "depth", 28.0)], none)
+    rep = validate(m, b, none)
+    assert rep.totals["images"] == 0 and rep.totals["imaged_length_m"] == 0
+    assert not {"payload_switching", "imaging_altitude"} & rules(rep)
+    assert "no images" in rep.to_text()

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from auvmission.errors import AuvMissionError, VehicleError
+from auvmission.payload import trigger_spacing_m
 from auvmission.vehicle import (
     KNOWN_FORMATS,
     VEHICLE_DIRS,
@@ -226,10 +227,13 @@ def with_battery(text):
 
 
 def as_mavlink(text):
+    """The test profile as an ArduSub vehicle whose autopilot's camera library triggers the
+    camera (at 55 % overlap: images 1.12 m apart at 3 m, commanded as 1 m)."""
     t = replace_line(text, "default_format", 'default_format = "mavlink"')
+    t = t.replace("overlap_pct = 60.0", "overlap_pct = 55.0")
     t = t.replace('start_actions = [{ id = "/testauv/camera/enable", params = ["10"] }]\n', "")
     return t.replace('stop_actions = [{ id = "/testauv/camera/disable" }]\n',
-                     'mavlink_command = "DO_SET_CAM_TRIGG_DIST"\n')
+                     'camera_control = "autopilot"\nmavlink_command = "DO_SET_CAM_TRIGG_DIST"\n')
 
 
 def test_timing_keys_battery_and_payload(tmp_path):
@@ -248,13 +252,15 @@ def test_timing_keys_battery_and_payload(tmp_path):
     assert v.to_dict()["payload"]["stop_actions"] == [{"id": "/testauv/camera/disable", "params": []}]
     m = load_vehicle(write(tmp_path, as_mavlink(GOOD + PAYLOAD), "mav.toml"))
     assert m.payload.mavlink_command == "DO_SET_CAM_TRIGG_DIST" and m.payload.start_actions == ()
+    assert m.payload.camera_control == "autopilot" and v.payload.camera_control == "actions"
+    assert ("payload.camera_control", "autopilot") in [r[:2] for r in m.describe()]
     s = load_vehicle(write(tmp_path, GOOD.replace("terrain_frame = false",
                                                   "terrain_frame = false\nstops_at_waypoints = false"),
                            "s.toml"))
     assert s.stops_at_waypoints is False and s.payload is None
 
 
-@pytest.mark.parametrize("name", ["sparus2", "bluerov2", "generic"])
+@pytest.mark.parametrize("name", ["sparus2", "bluerov2", "bluerov2-camera", "generic"])
 def test_shipped_profiles_have_battery_timing_and_payload(name):
     v = load_vehicle(name)
     assert v.battery_capacity_wh > 0 and v.cruise_power_w > 0 and v.hotel_power_w >= 0
@@ -262,10 +268,18 @@ def test_shipped_profiles_have_battery_timing_and_payload(name):
     assert v.payload is not None and v.payload.max_altitude_m >= v.survey_altitude_m
     if v.default_format == "cola2":
         assert v.payload.start_actions and v.payload.stop_actions
-    if v.default_format == "mavlink":
+    # how each camera is really triggered: the official ArduSub 4.1 build has no camera
+    # library, so the stock BlueROV2's camera runs on its own timer
+    assert v.payload.camera_control == {"sparus2": "actions", "bluerov2": "interval",
+                                        "bluerov2-camera": "autopilot", "generic": "mission"}[name]
+    if v.payload.camera_control == "autopilot":
         assert v.payload.mavlink_command == "DO_SET_CAM_TRIGG_DIST"
+        assert trigger_spacing_m(v.payload, v) == 1.0
+    else:
+        assert v.payload.mavlink_command is None
     # the endurance the shipped profiles had before their battery was given
     assert v.endurance_s / 3600 == pytest.approx({"sparus2": 8.0, "bluerov2": 2.0,
+                                                  "bluerov2-camera": 2.0,
                                                   "generic": 10000 / 3600}[name], rel=0.01)
 
 
@@ -285,6 +299,14 @@ PAYLOAD_CASES = {
     "actions_on_mavlink": ("payload.start_actions", lambda t: as_mavlink(t) + 'start_actions = [{ id = "/x" }]\n'),
     "unknown_command": ("payload.mavlink_command", lambda t: as_mavlink(t).replace("DO_SET_CAM_TRIGG_DIST", "DO_SET_CAM_TRIGG_INTERVAL")),
     "no_command": ("payload.mavlink_command", lambda t: as_mavlink(t).replace('mavlink_command = "DO_SET_CAM_TRIGG_DIST"\n', "")),
+    "no_camera_control_on_mavlink": ("payload.camera_control", lambda t: as_mavlink(t).replace('camera_control = "autopilot"\n', "")),
+    "unknown_camera_control": ("payload.camera_control", lambda t: as_mavlink(t).replace('camera_control = "autopilot"', 'camera_control = "sometimes"')),
+    "autopilot_on_cola2": ("payload.camera_control", lambda t: t + 'camera_control = "autopilot"\n'),
+    "actions_with_interval_on_cola2": ("payload.start_actions", lambda t: t + 'camera_control = "interval"\n'),
+    "command_with_interval": ("payload.mavlink_command", lambda t: as_mavlink(t).replace('camera_control = "autopilot"', 'camera_control = "interval"')),
+    "interval_without_rate": ("payload.camera_control", lambda t: as_mavlink(t).replace('camera_control = "autopilot"\nmavlink_command = "DO_SET_CAM_TRIGG_DIST"', 'camera_control = "interval"').replace("image_rate_hz = 2.0", "trigger_distance_m = 1.0")),
+    "autopilot_spacing_under_a_metre": ("payload.overlap_pct", lambda t: as_mavlink(t).replace("overlap_pct = 55.0", "overlap_pct = 60.0")),
+    "autopilot_fractional_distance": ("payload.trigger_distance_m", lambda t: as_mavlink(t).replace("image_rate_hz = 2.0", "trigger_distance_m = 0.5")),
     "battery_partial": ("hotel_power_w", lambda t: replace_line(t, "endurance_h", "battery_capacity_wh = 600.0\ncruise_power_w = 100.0")),
     "battery_and_endurance": ("endurance_h", lambda t: t.replace("endurance_h = 2.0", "endurance_h = 2.0\n" + BATTERY)),
     "no_descent_speed": ("descent_speed_m_s", lambda t: drop_line(t, "descent_speed_m_s")),

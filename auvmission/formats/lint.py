@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 from pymavlink import mavutil
 
 from ..findings import ERROR, WARNING, Finding
@@ -96,11 +97,8 @@ def _mavlink_item_rules(seq, frame, command, params, z, vehicle, where):
     elif command == M.MAV_CMD_NAV_TAKEOFF:
         out.append(_finding(f"{where}: NAV_TAKEOFF is silently skipped by ArduSub; remove it", seq))
     elif command in ARDUSUB_CAMERA:
-        payload = getattr(vehicle, "payload", None) if vehicle is not None else None
-        name = ARDUSUB_CAMERA[command]
-        if vehicle is not None and (payload is None or payload.mavlink_command != name):
-            out.append(_finding(f"{where}: {name} ({command}) but {vehicle.name}'s profile does not "
-                                "say its firmware runs it ([payload] mavlink_command)", seq))
+        if vehicle is not None:
+            out += _camera_rules(seq, command, params, vehicle, where)
     elif command not in ARDUSUB_OK:
         out.append(_finding(f"{where}: command {command} is not one ArduSub runs in AUTO", seq))
     if command == M.MAV_CMD_DO_CHANGE_SPEED and not (params[0] == 1 and params[2] == -1):
@@ -122,6 +120,48 @@ def _mavlink_item_rules(seq, frame, command, params, z, vehicle, where):
         out.append(_finding(f"{where}: positive z in frame 3 is above the surface; depths are "
                             "negative", seq))
     return out
+
+
+def _camera_rules(seq, command, params, vehicle, where) -> list:
+    """``camera_trigger``: a camera command is accepted at upload and logged in flight by every
+    ArduSub build, but only the autopilot's camera library runs it (the official ArduSub 4.1
+    build has none), and it takes the trigger distance as whole metres toward zero
+    (``AP_Camera::set_trigger_distance(uint32_t)``), so 0.9998 switches triggering off."""
+    from ..payload import firmware_trigger_distance_m
+
+    payload = getattr(vehicle, "payload", None)
+    name = ARDUSUB_CAMERA[command]
+    control = getattr(payload, "camera_control", None)
+    if control == "autopilot" and payload.mavlink_command != name:
+        return [Finding("camera_trigger", WARNING,
+                        f"{where}: {name} ({command}) is not the camera command {vehicle.name}'s "
+                        f"profile uses ({payload.mavlink_command}): its images are not counted",
+                        waypoint=seq)]
+    if control != "autopilot":
+        why = {None: "its profile has no camera",
+               "interval": "its camera takes images on its own timer",
+               "none": "its profile says the camera is not triggered"}.get(
+            control, f"its camera is switched by {control}")
+        return [Finding("camera_trigger", WARNING,
+                        f"{where}: {name} ({command}) does nothing on {vehicle.name} ({why}; the "
+                        "official ArduSub 4.1 build has no camera library): no image is taken "
+                        "by it", waypoint=seq)]
+    if command != M.MAV_CMD_DO_SET_CAM_TRIGG_DIST:
+        return []
+    written = float(params[0])
+    taken = firmware_trigger_distance_m(written)
+    if written > 0 and taken == 0:
+        return [Finding("camera_trigger", WARNING,
+                        f"{where}: trigger distance {written:g} m is taken as 0 (whole metres), "
+                        "which switches distance triggering off: only "
+                        + ("the one image of param3 is taken" if params[2] == 1 else
+                           "no image is taken")
+                        + "; write at least 1", written, 1.0, waypoint=seq)]
+    if written > 0 and taken != float(np.float32(written)):
+        return [Finding("camera_trigger", WARNING,
+                        f"{where}: trigger distance {written:g} m is taken as {taken:g} m (whole "
+                        f"metres): images {taken:g} m apart", written, taken, waypoint=seq)]
+    return []
 
 
 def lint_waypoints(text: str, vehicle=None, source="mission") -> list:

@@ -12,10 +12,13 @@ Items (``../shared/FORMATS.md``), all built from pymavlink's enums:
 - depth legs: ``MAV_CMD_NAV_WAYPOINT`` in ``MAV_FRAME_GLOBAL_RELATIVE_ALT`` with z = -depth;
   altitude legs: frame ``MAV_FRAME_GLOBAL_TERRAIN_ALT`` with z = +altitude, only for a vehicle
   whose profile has ``terrain_frame``; param2 is the acceptance radius (the waypoint tolerance).
-- the imaging payload (a vehicle whose ``[payload]`` names ``DO_SET_CAM_TRIGG_DIST``):
+- the imaging payload, only where the autopilot's camera library triggers it (``[payload]
+  camera_control = "autopilot"``, ``mavlink_command = "DO_SET_CAM_TRIGG_DIST"``):
   ``MAV_CMD_DO_SET_CAM_TRIGG_DIST`` in frame 3 after the waypoint where a run of imaged legs
-  starts (param1 the trigger spacing, param3 1: an image at once) and with distance 0 after the
-  one where it ends.
+  starts (param1 the trigger spacing in whole metres, as the camera library reads it; param3 1:
+  an image at once) and with distance 0 after the one where it ends. A camera on its own timer,
+  or none, gets no command: the official ArduSub 4.1 build has no camera library and would log
+  the command and do nothing.
 - surfacing (the end, or any surface waypoint): ``MAV_CMD_NAV_LAND``. No z = 0 waypoint, no
   command ArduSub rejects (RTL, CONDITION_*), no ``_INT`` frames.
 - coordinates with 9 decimals, other numbers with 6.
@@ -129,11 +132,13 @@ def mission_items(mission: Mission, vehicle=None):
 
 
 def _camera_items(mission: Mission, vehicle) -> dict:
-    """``{waypoint: items}``: DO_SET_CAM_TRIGG_DIST at the trigger spacing (param3 1: one image
-    at once) after the waypoint that starts a run of imaged legs, distance 0 after the one that
-    ends it; only for a vehicle whose payload names that command."""
+    """``{waypoint: items}``: DO_SET_CAM_TRIGG_DIST at the trigger spacing (whole metres;
+    param3 1: one image at once) after the waypoint that starts a run of imaged legs, distance 0
+    after the one that ends it; only for a vehicle whose autopilot's camera library triggers
+    the camera with that command."""
     payload = getattr(vehicle, "payload", None) if vehicle is not None else None
-    if payload is None or payload.mavlink_command != "DO_SET_CAM_TRIGG_DIST":
+    if payload is None or payload.camera_control != "autopilot" \
+            or payload.mavlink_command != "DO_SET_CAM_TRIGG_DIST":
         return {}
     img = list(leg_imaging(mission, vehicle)) + [False]
     d = trigger_spacing_m(payload, vehicle)
@@ -212,7 +217,7 @@ def _mission_from_items(home, items, source, fmt, notes):
     records = []
     speed = math.nan
     tol = math.nan
-    switches = []  # (index of the first record it applies to, trigger distance > 0)
+    switches = []  # (index of the first record it applies to, trigger distance as written)
     # Items the vehicle would refuse are read leniently (noted and skipped, or read as ArduSub
     # newer firmware would) so the file can still be replayed; the validator's format rules
     # (formats.lint) report each of them as an error at its line.
@@ -231,7 +236,7 @@ def _mission_from_items(home, items, source, fmt, notes):
                              "takes; item skipped")
                 continue
         if cmd == CMD_CAM_TRIGG_DIST:
-            switches.append((len(records), p[0] > 0))
+            switches.append((len(records), float(p[0])))
             continue
         if cmd == CMD_SPEED:
             if p[0] != 1 or p[2] != -1 or not p[1] > 0:
@@ -297,10 +302,12 @@ def _mission_from_items(home, items, source, fmt, notes):
         # the camera: on from the record after the command that starts it; legs before the
         # first start and after the last stop are the transits to and from the survey
         for i, r in enumerate(records):
-            on = [state for at, state in switches if at <= i]
-            r["imaging"] = bool(on and on[-1])
-        ons = [at for at, state in switches if state]
-        offs = [at for at, state in switches if not state]
+            on = [d for at, d in switches if at <= i]
+            r["imaging"] = bool(on and on[-1] > 0)
+            if r["imaging"]:
+                r["trigger_distance_m"] = on[-1]
+        ons = [at for at, d in switches if d > 0]
+        offs = [at for at, d in switches if not d > 0]
         first_on = ons[0] if ons else len(records)
         last_off = offs[-1] if offs and (not ons or offs[-1] > ons[-1]) else len(records)
         for i, r in enumerate(records):

@@ -84,9 +84,10 @@ def test_a_cola2_file_with_camera_actions_loads_as_before(sparus):
 
 
 @pytest.mark.parametrize("seed", SEEDS)
-def test_mavlink_camera_items_round_trip_and_pymavlink_reads_them(seed, rov, tmp_path):
+def test_mavlink_camera_items_round_trip_and_pymavlink_reads_them(seed, rov_camera, rov,
+                                                                  tmp_path):
     m = imaged_mission(seed, modes=("depth",))
-    text = formats.write_text(m, "mavlink", rov)
+    text = formats.write_text(m, "mavlink", rov_camera)
     p = tmp_path / "dive.waypoints"
     p.write_text(text)
     loader = mavwp.MAVWPLoader()
@@ -95,7 +96,8 @@ def test_mavlink_camera_items_round_trip_and_pymavlink_reads_them(seed, rov, tmp
     cams = [(i, it) for i, it in enumerate(items) if it.command == M.MAV_CMD_DO_SET_CAM_TRIGG_DIST]
     n_runs = len(runs(w.imaging for w in m.waypoints))
     assert len(cams) == 2 * n_runs
-    d = trigger_spacing_m(rov.payload, rov)
+    d = trigger_spacing_m(rov_camera.payload, rov_camera)
+    assert d == 1.0  # whole metres, as the camera library reads it
     for k, (i, it) in enumerate(cams):
         assert it.frame == M.MAV_FRAME_GLOBAL_RELATIVE_ALT  # ArduSub skips other frames
         prev_nav = [x for x in items[:i] if x.command in (M.MAV_CMD_NAV_WAYPOINT,)]
@@ -113,10 +115,16 @@ def test_mavlink_camera_items_round_trip_and_pymavlink_reads_them(seed, rov, tmp
     for i, (u, v) in enumerate(zip(m.waypoints, back.waypoints)):
         if v.kind in ("survey", "transit") and u.mode != "surface" and i > 1:
             assert (v.kind == "survey") == (on[0] <= i <= on[-1]), i
-    assert lint.lint_waypoints(text, rov, "dive") == []
-    # a vehicle whose profile does not say its firmware runs the command: the lint says so
-    plain = load_vehicle("bluerov2").__class__(**{**vars(rov), "payload": None})
-    assert any("DO_SET_CAM_TRIGG_DIST" in f.message for f in lint.lint_waypoints(text, plain, "d"))
+    assert lint.lint_waypoints(text, rov_camera, "dive") == []
+    # a vehicle whose firmware does not run the command (the official build: the camera on its
+    # own timer), or without a camera: the validator warns that it does nothing
+    plain = rov.__class__(**{**vars(rov), "payload": None})
+    for veh in (rov, plain):
+        found = lint.lint_waypoints(text, veh, "d")
+        assert found and {f.rule for f in found} == {"camera_trigger"}, found
+        assert all(f.severity == "warning" and "does nothing" in f.message for f in found)
+    # the official BlueROV2 profile gets no camera command at all
+    assert "\t206\t" not in formats.write_text(m, "mavlink", rov)
 
 
 @pytest.mark.parametrize("fmt", ["csv", "geojson"])
