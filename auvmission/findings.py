@@ -61,6 +61,8 @@ class Finding:
     northing: float | None = None
     along_track_m: float | None = None
     end_along_track_m: float | None = None
+    #: the vehicle's own number for that waypoint or item (MAVLink mission item, COLA2 step)
+    item: int | None = None
 
     def to_dict(self):
         return {k: jsonable(v) for k, v in asdict(self).items()}
@@ -114,15 +116,19 @@ class Report:
         lines = [f"{self.verdict}: {len(self.errors)} error(s), {len(self.warnings)} warning(s)"
                  f" - {self.mission_name or 'mission'} for {self.vehicle}"]
         if self.findings:
-            hdr = f"{'severity':8} {'rule':26} {'wp':>4} {'along m':>9} {'lat':>12} {'lon':>13}  detail"
+            # "item": the vehicle's number (QGroundControl's, the autopilot's, the file's);
+            # "wp": the waypoint's index in the replayed track, 0 the start
+            hdr = (f"{'severity':8} {'rule':26} {'item':>4} {'wp':>4} {'along m':>9} {'lat':>12} "
+                   f"{'lon':>13}  detail")
             lines += ["", hdr, "-" * len(hdr)]
             for f in self.findings:
+                item = "" if f.item is None else str(f.item)
                 wp = "" if f.waypoint is None else str(f.waypoint)
                 at = "" if f.along_track_m is None else f"{f.along_track_m:9.1f}"
                 lat = "" if f.lat is None else f"{f.lat:12.7f}"
                 lon = "" if f.lon is None else f"{f.lon:13.7f}"
-                lines.append(f"{f.severity:8} {f.rule:26} {wp:>4} {at:>9} {lat:>12} {lon:>13}  "
-                             f"{f.message}")
+                lines.append(f"{f.severity:8} {f.rule:26} {item:>4} {wp:>4} {at:>9} {lat:>12} "
+                             f"{lon:>13}  {f.message}")
         t = self.totals
         lines += [
             "",

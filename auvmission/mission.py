@@ -95,6 +95,10 @@ class MissionWaypoint:
     #: the camera trigger distance a MAVLink file commands over the leg that ends here, as
     #: written (the firmware's reading of it is :func:`auvmission.payload.firmware_trigger_distance_m`)
     trigger_distance_m: float | None = None
+    #: the vehicle's own number for it where the file has one: the MAVLink mission item (0 the
+    #: home, as QGroundControl, the autopilot's messages and the .waypoints file count), the
+    #: COLA2 mission step
+    item: int | None = None
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -203,7 +207,7 @@ class Mission:
                 speed_m_s=float(r.get("speed_m_s", math.nan)),
                 tolerance_m=float(r.get("tolerance_m", math.nan)), kind=r.get("kind", "survey"),
                 imaging=r.get("imaging"), actions=tuple(r.get("actions", ())),
-                trigger_distance_m=r.get("trigger_distance_m"),
+                trigger_distance_m=r.get("trigger_distance_m"), item=r.get("item"),
             )
             for r, lo, la, xx, yy in zip(records, lon, lat, x, y)
         ]

@@ -30,7 +30,7 @@ from .plot import plot_paths, plot_profile
 #: Keys of the report dict shown in their own sections (everything else: "More numbers").
 SHOWN = ("verdict", "mission", "vehicle", "source", "errors", "warnings", "totals", "findings")
 #: Columns of the findings table, in order (any other key of a finding follows them).
-FINDING_COLUMNS = ("severity", "rule", "waypoint", "along_track_m", "end_along_track_m", "lat",
+FINDING_COLUMNS = ("severity", "rule", "item", "waypoint", "along_track_m", "end_along_track_m", "lat",
                    "lon", "easting", "northing", "measured", "limit", "message")
 
 CSS = """

@@ -120,7 +120,7 @@ def validate(mission, bathymetry, vehicle, format_findings=None, source=None,
     x, y = from_lonlat(bathymetry.crs, lon, lat)
     xy = np.column_stack([x, y])
     findings: list = []
-    place = _Locator(bathymetry)
+    place = _Locator(bathymetry, mission)
 
     # --- waypoint- and leg-level rules
     seg = np.diff(xy, axis=0)
@@ -130,11 +130,11 @@ def validate(mission, bathymetry, vehicle, format_findings=None, source=None,
     for k, L in enumerate(leg_len, start=1):
         vertical_only = kinds[k] in ("transit", "end") or kinds[k - 1] == "start"
         if L < ZERO_LENGTH_M and not vertical_only:
-            findings.append(place.finding("zero_length_leg", f"leg to waypoint {k} has zero length",
+            findings.append(place.finding("zero_length_leg", f"leg to {place.wp(k)} has zero length",
                                           L, ZERO_LENGTH_M, k, xy[k], cum[k]))
         if L > vehicle.max_leg_length_m + ZERO_LENGTH_M:
             findings.append(place.finding(
-                "leg_too_long", f"leg to waypoint {k} is {L:.0f} m; {vehicle.name} accepts at most "
+                "leg_too_long", f"leg to {place.wp(k)} is {L:.0f} m; {vehicle.name} accepts at most "
                 f"{vehicle.max_leg_length_m:.0f} m (split it)", L, vehicle.max_leg_length_m, k,
                 xy[k - 1], cum[k - 1]))
     # duplicates: the same position at non-adjacent places, or adjacent survey waypoints.
@@ -143,7 +143,7 @@ def validate(mission, bathymetry, vehicle, format_findings=None, source=None,
         key = (int(p[0]), int(p[1]))
         if key in seen and kinds[k] == "survey" and kinds[seen[key]] == "survey" and k - seen[key] > 1:
             findings.append(place.finding(
-                "duplicate_waypoint", f"waypoint {k} repeats waypoint {seen[key]}", None, None, k,
+                "duplicate_waypoint", f"{place.wp(k)} repeats {place.wp(seen[key])}", None, None, k,
                 xy[k], cum[k]))
         seen.setdefault(key, k)
 
@@ -296,7 +296,22 @@ def validate(mission, bathymetry, vehicle, format_findings=None, source=None,
     order = {ERROR: 0, WARNING: 1}
     findings.sort(key=lambda f: (order.get(f.severity, 2),
                                  f.along_track_m if f.along_track_m is not None else -1.0))
+    _number_as_the_vehicle(findings, wps)
     return Report(findings, totals, getattr(mission, "name", ""), vehicle.name, source, profile)
+
+
+def _number_as_the_vehicle(findings, wps):
+    """Give each finding the vehicle's own number of its waypoint (the MAVLink mission item,
+    counted with the home as 0 and the DO_ items in between, as QGroundControl, the autopilot's
+    STATUSTEXT and the file count; the COLA2 step), and a format finding that names an item
+    the index of its waypoint in the replay."""
+    items = [getattr(w, "item", None) for w in wps]
+    index = {n: k for k, n in enumerate(items) if n is not None}
+    for f in findings:
+        if f.item is None and f.waypoint is not None and 0 <= f.waypoint < len(items):
+            f.item = items[f.waypoint]
+        elif f.item is not None and f.waypoint is None:
+            f.waypoint = index.get(f.item)
 
 
 def _payload_findings(place, vehicle, kinds, imaged, leg_len, xy, cum) -> list:
@@ -323,8 +338,8 @@ def _payload_findings(place, vehicle, kinds, imaged, leg_len, xy, cum) -> list:
             j += 1
         length = float(cum[j] - cum[k - 1])
         out.append(place.finding(
-            "payload_switching", f"the imaging payload is {bad} to waypoints {k}-{j} "
-            f"({length:.0f} m)" if j > k else f"the imaging payload is {bad[:-1]} to waypoint {k} "
+            "payload_switching", f"the imaging payload is {bad} to {place.wps(k, j)} "
+            f"({length:.0f} m)" if j > k else f"the imaging payload is {bad[:-1]} to {place.wp(k)} "
             f"({length:.0f} m)", length, None, k, xy[k - 1], cum[k - 1], cum[j]))
         k = j + 1
     return out
@@ -490,8 +505,24 @@ def _check_same_place(lat, lon, bathy):
 class _Locator:
     """Builds findings with lat/lon, easting/northing and along-track positions."""
 
-    def __init__(self, bathy):
+    def __init__(self, bathy, mission=None):
         self.crs = bathy.crs
+        wps = getattr(mission, "waypoints", None) or []
+        self._items = [getattr(w, "item", None) for w in wps]
+        fmt = getattr(mission, "source_format", None) or ""
+        self._word = "step" if fmt.startswith("cola2") else "item"
+
+    def wp(self, k) -> str:
+        """Waypoint ``k`` (index in the replay) as the vehicle numbers it: "item 19" (MAVLink,
+        the home 0), "step 5" (COLA2), else "waypoint k"."""
+        n = self._items[k] if 0 <= k < len(self._items) else None
+        return f"waypoint {k}" if n is None else f"{self._word} {n}"
+
+    def wps(self, k, j) -> str:
+        """Waypoints ``k`` to ``j`` in the same words."""
+        a, b = self.wp(k), self.wp(j)
+        return f"{a.split()[0]}s {a.split()[1]}-{b.split()[1]}" if a.split()[0] == b.split()[0] \
+            else f"{a} to {b}"
 
     def finding(self, rule, message, measured, limit, wp, xy, along, end_along=None):
         sev = RULES[rule][0]
@@ -560,7 +591,7 @@ def _track(xy, r_min, tolerances, kinds, place, cum):
         tol = tolerances[a]
         if miss > tol + 1e-9 or not fits:
             why = (f"a {math.degrees(abs(delta)):.0f} deg turn at a {r_min:.1f} m turn radius passes "
-                   f"{miss:.1f} m from waypoint {a} (tolerance {tol:.1f} m)")
+                   f"{miss:.1f} m from {place.wp(a)} (tolerance {tol:.1f} m)")
             if not fits:
                 why += "; the turn arc does not fit in the legs"
             findings.append(place.finding("turn", why, miss, tol, a, p, cum[a]))

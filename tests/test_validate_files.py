@@ -68,7 +68,8 @@ def test_rtl_item_for_ardusub_is_a_format_error_at_its_line(tmp_path):
     rep = validate_file(p, flat_site_under(m), load_vehicle("bluerov2"))
     assert not rep.passed
     f = next(f for f in rep.findings if f.rule == "format")
-    assert "RETURN_TO_LAUNCH" in f.message and "line 5" in f.message and f.waypoint == 3
+    assert "RETURN_TO_LAUNCH" in f.message and "line 5" in f.message and f.item == 3
+    assert f.waypoint is None  # the vehicle skips it: no waypoint of the replay
     # the clean twin
     clean = _save_with_pymavlink(tmp_path / "clean.waypoints", SURVEY)
     assert "format" not in rules(validate_file(clean, flat_site_under(m), load_vehicle("bluerov2")))
@@ -117,3 +118,63 @@ def test_cola2_comment_and_version_rules(tmp_path):
     msgs = [f.message for f in lint.lint_cola2(bad.encode(), "cola2", "bad.xml")]
     assert any("comment" in s for s in msgs) and any("2.000000" in s for s in msgs)
     assert m is None or m.waypoints
+
+
+def test_findings_number_waypoints_as_the_vehicle_does(tmp_path, rov_camera, sparus):
+    """MAVLink: the mission item sequence (home 0, the DO_ items counted), as QGroundControl,
+    ArduSub's STATUSTEXT and the .waypoints file number them; COLA2: the mission step. The
+    replay's own waypoint index stays beside it."""
+    from auvmission.mission import Mission
+
+    # a survey with a speed change and camera commands between the waypoints
+    pts = [(42.2400 + 0.0009 * k, -70.7000 + 0.0012 * (k % 2), 12.0) for k in range(8)]
+    recs = [dict(lat=pts[0][0], lon=pts[0][1], mode="surface", kind="start")]
+    recs += [dict(lat=a, lon=b, mode="depth", depth_m=d, kind="transit" if k == 0 else "survey",
+                  speed_m_s=0.8 if k < 4 else 0.6) for k, (a, b, d) in enumerate(pts)]
+    recs.append(dict(lat=pts[-1][0], lon=pts[-1][1], mode="surface", kind="end"))
+    for r in recs:
+        r.setdefault("speed_m_s", 0.8)
+        r["tolerance_m"] = 2.0
+        r["imaging"] = r["kind"] == "survey"
+    m = Mission.from_lonlat(recs)
+    text = formats.write_text(m, "mavlink", rov_camera)
+    lines = text.splitlines()
+    target = 6  # the replay's waypoint 6
+    navs = [ln.split("\t") for ln in lines[2:] if ln.split("\t")[3] == "16"]  # after the home
+    seq = int(navs[target - 1][0])  # waypoint 1 is the first NAV_WAYPOINT
+    assert seq > target  # DO_ items come before it
+    for i, ln in enumerate(lines):
+        f = ln.split("\t")
+        if f[0] == str(seq):
+            f[8] = f"{float(f[8]) + 0.004:.9f}"  # 445 m north: longer legs than ArduSub's 300 m
+            lines[i] = "\t".join(f)
+    p = tmp_path / "far.waypoints"
+    p.write_text("\n".join(lines) + "\n")
+    b = flat_site_under(formats.read(p))
+    rep = validate_file(p, b, rov_camera)
+    long = [f for f in rep.findings if f.rule == "leg_too_long"]
+    assert [f.waypoint for f in long] == [target, target + 1], long
+    # each finding's item is that waypoint's NAV_WAYPOINT, as pymavlink's own loader reads it
+    wl = mavwp.MAVWPLoader()
+    wl.load(str(p))
+    nxt = int(navs[target][0])
+    assert [f.item for f in long] == [seq, nxt]
+    assert all(wl.wp(f.item).command == 16 for f in long)
+    assert f"leg to item {seq} is" in long[0].message
+    row = next(r for r in rep.to_text().splitlines() if "leg_too_long" in r)
+    assert row.split()[2:4] == [str(seq), str(target)]
+    assert {d["item"] for d in rep.to_dict()["findings"] if d["rule"] == "leg_too_long"} == {seq, nxt}
+    # a duplicate waypoint is named by its item in the message too
+    dup = formats.read(p)
+    assert [w.item for w in dup.waypoints][:2] == [0, 1]
+
+    # COLA2: findings name the mission step
+    m2 = Mission.from_lonlat([{**r, "mode": r["mode"]} for r in recs])
+    xml = tmp_path / "dive.xml"
+    xml.write_text(formats.write_text(m2, "cola2", sparus))
+    back = formats.read(xml)
+    steps = [w.item for w in back.waypoints]
+    assert steps[0] is None and steps[1:] == sorted(steps[1:]) and steps[-1] >= len(pts)
+    low2 = validate_file(xml, flat_site_under(back, depth=12.5), sparus)
+    f = next(f for f in low2.findings if f.rule == "altitude_below_min")
+    assert f.item == steps[f.waypoint] and f.item is not None

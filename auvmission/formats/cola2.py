@@ -386,12 +386,12 @@ def read_text(text: str, source: str = "mission.xml", expect_version: int | None
                 mode, dep, alt = _mode_of(initial["heave"], initial["depth"], initial["alt"], source, where)
                 records.append(dict(lat=initial["lat"], lon=initial["lon"], mode=mode, depth_m=dep,
                                     altitude_m=alt, speed_m_s=final["speed"], tolerance_m=tol,
-                                    kind="transit"))
+                                    kind="transit", item=n))
         mode, dep, alt = _mode_of(final["heave"], final["depth"], final["alt"], source, where)
         records.append(dict(lat=final["lat"], lon=final["lon"], mode=mode, depth_m=dep,
                             altitude_m=alt, speed_m_s=final["speed"], tolerance_m=tol,
                             kind="survey" if mtype == "section" else "transit",
-                            actions=step_actions))
+                            actions=step_actions, item=n))  # the vehicle's step number
     if len(records) > 1 and records[-1]["mode"] == "surface" and records[-1]["kind"] == "transit":
         records[-1]["kind"] = "end"
     fmt = "cola2" if version == 2 else "cola2-v1"

@@ -53,8 +53,9 @@ COLA2_PARK_TAGS = tuple(t for t in COLA2_GOTO_TAGS if t != "tolerance_xy") + (
     "final_yaw", "use_yaw", "time")
 
 
-def _finding(message, waypoint=None):
-    return Finding("format", ERROR, message, waypoint=waypoint)
+def _finding(message, item=None):
+    """A ``format`` finding; ``item``: the vehicle's number of the item (MAVLink seq)."""
+    return Finding("format", ERROR, message, item=item)
 
 
 def _speed_before_first_waypoint(items) -> list:
@@ -68,7 +69,7 @@ def _speed_before_first_waypoint(items) -> list:
             out.append(Finding("ignored_item", WARNING,
                                f"{where}: DO_CHANGE_SPEED before the first NAV_WAYPOINT is ignored "
                                "by ArduSub without a message (it flies its default speed); move it "
-                               "after the first waypoint", waypoint=seq))
+                               "after the first waypoint", item=seq))
     return out
 
 
@@ -136,7 +137,7 @@ def _camera_rules(seq, command, params, vehicle, where) -> list:
         return [Finding("camera_trigger", WARNING,
                         f"{where}: {name} ({command}) is not the camera command {vehicle.name}'s "
                         f"profile uses ({payload.mavlink_command}): its images are not counted",
-                        waypoint=seq)]
+                        item=seq)]
     if control != "autopilot":
         why = {None: "its profile has no camera",
                "interval": "its camera takes images on its own timer",
@@ -145,7 +146,7 @@ def _camera_rules(seq, command, params, vehicle, where) -> list:
         return [Finding("camera_trigger", WARNING,
                         f"{where}: {name} ({command}) does nothing on {vehicle.name} ({why}; the "
                         "official ArduSub 4.1 build has no camera library): no image is taken "
-                        "by it", waypoint=seq)]
+                        "by it", item=seq)]
     if command != M.MAV_CMD_DO_SET_CAM_TRIGG_DIST:
         return []
     written = float(params[0])
@@ -156,11 +157,11 @@ def _camera_rules(seq, command, params, vehicle, where) -> list:
                         "which switches distance triggering off: only "
                         + ("the one image of param3 is taken" if params[2] == 1 else
                            "no image is taken")
-                        + "; write at least 1", written, 1.0, waypoint=seq)]
+                        + "; write at least 1", written, 1.0, item=seq)]
     if written > 0 and taken != float(np.float32(written)):
         return [Finding("camera_trigger", WARNING,
                         f"{where}: trigger distance {written:g} m is taken as {taken:g} m (whole "
-                        f"metres): images {taken:g} m apart", written, taken, waypoint=seq)]
+                        f"metres): images {taken:g} m apart", written, taken, item=seq)]
     return []
 
 

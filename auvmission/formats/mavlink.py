@@ -221,7 +221,7 @@ def _mission_from_items(home, items, source, fmt, notes):
     # Items the vehicle would refuse are read leniently (noted and skipped, or read as ArduSub
     # newer firmware would) so the file can still be replayed; the validator's format rules
     # (formats.lint) report each of them as an error at its line.
-    for where, frame, cmd, p in items:
+    for seq, (where, frame, cmd, p) in enumerate(items, start=1):  # the vehicle's item numbers
         if cmd in CMD_REJECTED:
             notes.append(f"{where}: {_cmd_name(cmd)} is rejected by ArduSub; skipped")
             continue
@@ -258,7 +258,7 @@ def _mission_from_items(home, items, source, fmt, notes):
         lat, lon, z = p[4], p[5], p[6]
         check_lat_lon(lat, lon, source, where)
         if cmd == CMD_LAND:
-            records.append(dict(lat=lat, lon=lon, mode="surface", depth_m=0.0, altitude_m=None,
+            records.append(dict(item=seq, lat=lat, lon=lon, mode="surface", depth_m=0.0, altitude_m=None,
                                 speed_m_s=speed, tolerance_m=tol))
             continue
         if cmd == CMD_WAYPOINT and p[1] > 0:
@@ -266,17 +266,17 @@ def _mission_from_items(home, items, source, fmt, notes):
         if frame == FRAME_TERRAIN:
             if not z > 0:
                 raise fail(source, where, f"terrain-frame altitude {z:g} m is not above the seabed")
-            records.append(dict(lat=lat, lon=lon, mode="altitude", depth_m=None, altitude_m=z,
+            records.append(dict(item=seq, lat=lat, lon=lon, mode="altitude", depth_m=None, altitude_m=z,
                                 speed_m_s=speed, tolerance_m=tol))
         else:
             if z >= 0:
                 # z = 0: older ArduSub keeps the depth, newer surfaces; z > 0 is above the
                 # surface. Replayed as a surfacing.
                 notes.append(f"{where}: z = {z:g} on an underwater waypoint; replayed as the surface")
-                records.append(dict(lat=lat, lon=lon, mode="surface", depth_m=0.0, altitude_m=None,
+                records.append(dict(item=seq, lat=lat, lon=lon, mode="surface", depth_m=0.0, altitude_m=None,
                                     speed_m_s=speed, tolerance_m=tol))
                 continue
-            records.append(dict(lat=lat, lon=lon, mode="depth", depth_m=-z, altitude_m=None,
+            records.append(dict(item=seq, lat=lat, lon=lon, mode="depth", depth_m=-z, altitude_m=None,
                                 speed_m_s=speed, tolerance_m=tol))
     if not records:
         raise fail(source, "", "no waypoints after the home position", "the file may be truncated")
@@ -286,7 +286,7 @@ def _mission_from_items(home, items, source, fmt, notes):
         hlat, hlon = records[0]["lat"], records[0]["lon"]
     check_lat_lon(hlat, hlon, source, hwhere)
     under = next((r for r in records if r["mode"] != "surface"), records[0])
-    start = dict(lat=hlat, lon=hlon, mode="surface", depth_m=0.0, altitude_m=None,
+    start = dict(item=0, lat=hlat, lon=hlon, mode="surface", depth_m=0.0, altitude_m=None,
                  speed_m_s=under["speed_m_s"], tolerance_m=under["tolerance_m"], kind="start")
     for i, r in enumerate(records):  # a surfacing keeps the tolerance of the waypoint before it
         if r["mode"] == "surface" and i > 0:

@@ -44,7 +44,7 @@ def test_lint_warns_of_a_speed_change_before_the_first_waypoint():
     text = "\n".join(["QGC WPL 110", HOME, SPEED.format(n=1),
                       WP.format(n=2, r=2, lat=42.2401, lon=-70.7)]) + "\n"
     found = lint.lint_waypoints(text, load_vehicle("bluerov2"), "foreign.waypoints")
-    assert [(f.rule, f.severity, f.waypoint) for f in found] == [("ignored_item", "warning", 1)]
+    assert [(f.rule, f.severity, f.item) for f in found] == [("ignored_item", "warning", 1)]
     assert "line 3" in found[0].message and "after the first waypoint" in found[0].message
     after = "\n".join(["QGC WPL 110", HOME, WP.format(n=1, r=2, lat=42.2401, lon=-70.7),
                        SPEED.format(n=2)]) + "\n"
