@@ -251,7 +251,11 @@ def plan_imaging(plan, vehicle) -> dict | None:
     if payload is None or plan.waypoints is None or len(plan.waypoints) < 2:
         return None
     kinds = plan.leg_kinds or ["survey"] * (len(plan.waypoints) - 1)
-    imaged = np.array([k == "survey" for k in kinds])
+    control = getattr(payload, "camera_control", "actions")
+    if control in ("interval", "none"):  # the camera's own timer, or nobody triggers it
+        imaged = np.full(len(kinds), control == "interval")
+    else:
+        imaged = np.array([k == "survey" for k in kinds])
     out = imaging_summary(plan.waypoints, imaged, payload, vehicle)
     out["leg_imaged"] = [bool(v) for v in imaged]
     return out

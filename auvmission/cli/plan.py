@@ -104,9 +104,10 @@ def plan(bathy, vehicle, budget, planner, features, start, start_latlon, launch,
     if m.get("m_h") is not None:
         rows.append(("M_H", f"{m['m_h']:.2f}  (habitat classes visited)"))
     if imaging is not None:
-        rows.append(("images", f"{imaging['images']} over {imaging['imaged_length_m']:.0f} m "
-                     f"imaged, {imaging['imaged_area_m2']:.0f} m2 of seafloor (one every "
-                     f"{imaging['trigger_spacing_m']:.2f} m at {problem.vehicle.survey_altitude_m:g} m)"))
+        from ..payload import describe as describe_imaging
+
+        rows.append(("images", describe_imaging(imaging)
+                     + f" at {problem.vehicle.survey_altitude_m:g} m altitude"))
     rows += [
         ("waypoints", str(len(result.path))),
         ("time", f"{result.timing.get('wall_s', 0.0):.1f} s"),
