@@ -21,7 +21,7 @@ from .upload import _bar, baud_option, connect_option, timeout_option
 def download(url, output, vehicle, timeout, baud, overwrite):
     """Save the mission the vehicle at --connect holds (item 0 its home) as a .waypoints or
     .plan file, to validate like any other file. Exit codes: 0 saved; 2 unusable input; 4 the
-    vehicle refused to send it; 5 no answer on the link."""
+    vehicle refused to send it; 5 no answer on the link, or the link lost."""
     from pathlib import Path
 
     from ..errors import InputError
@@ -44,3 +44,9 @@ def download(url, output, vehicle, timeout, baud, overwrite):
     fmt = write_items(held, output, prof, overwrite=overwrite)
     click.echo(f"{len(held)} items (home and {len(held) - 1} mission items) saved to {output} "
                f"({fmt})")
+    home = held[0]
+    if (home.lat, home.lon, home.z) == (0.0, 0.0, 0.0):
+        # ArduSub sends 0, 0, 0 as item 0 until its GPS home is set
+        click.echo(f"warning: the vehicle has no home yet (item 0 reads 0, 0, 0 until its GPS "
+                   f"home is set): line 0 of {output} is 0, 0, 0, not the dive site; download "
+                   "again once the vehicle has a GPS fix to save its home", err=True)

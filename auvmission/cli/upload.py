@@ -16,7 +16,8 @@ connect_option = click.option(
     "(/dev/ttyACM0, with --baud).")
 timeout_option = click.option(
     "--timeout", type=float, default=10.0, show_default=True,
-    help="Seconds to wait for the autopilot's heartbeat.")
+    help="Seconds to wait for the autopilot's heartbeat (on TCP, for the port to accept the "
+    "connection too).")
 baud_option = click.option("--baud", type=int, default=115200, show_default=True,
                            help="Baud rate of a serial link.")
 
@@ -62,17 +63,17 @@ def upload(mission_file, url, bathy_path, vehicle, force, area, avoid, avoid_buf
 
     The validation is the gate, as for `export`: a failing mission is not uploaded (exit code 3)
     unless --force; the vehicle accepts at upload items it will skip in flight. Item 0 is the
-    home. The read-back allows what ArduSub changes (its own home, param2 of NAV_WAYPOINT, the
-    frame of DO_ items, z to the centimetre) and nothing else. Exit codes: 0 the vehicle holds
-    the mission; 2 unusable input; 3 validation failed; 4 the vehicle refused the mission or
-    holds something else (the message says what it now holds); 5 no answer on the link.
+    home. The read-back allows what ArduSub 4.1.2 changes (its own home, param2 of NAV_WAYPOINT
+    0, the frame of DO_ items 0, param4 of NAV_LAND 1, z truncated toward zero to whole
+    centimetres) and nothing else. Exit codes: 0 the vehicle holds the mission; 2 unusable
+    input; 3 validation failed; 4 the vehicle refused the mission or holds something else (the
+    message says what it now holds); 5 no answer on the link, or the link lost.
     """
     from .. import formats
-    from ..errors import InputError, LinkError, VehicleRefused
+    from ..errors import AuvMissionError, InputError
     from ..field import field_geometry
-    from ..link.compare import ARDUSUB_CHANGES, differences, holds
+    from ..link.compare import ARDUSUB_CHANGES
     from ..link.items import read_items
-    from ..link.protocol import Link
     from ..validate import bathymetry_for_mission, validate_file
     from ..vehicle import load_vehicle
 
@@ -88,11 +89,36 @@ def upload(mission_file, url, bathy_path, vehicle, force, area, avoid, avoid_buf
         field = field_geometry(bathy.crs, area=area, avoid=list(avoid) or None, buffer_m=buffer_m)
     report = validate_file(mission_file, bathy, prof, mission=mission, field=field)
     click.echo(report.to_text() if report.findings else f"validation: {report.verdict}")
+    n_errors = len(report.errors)
     if not report.passed and not force:
-        click.echo(f"error: the mission failed validation ({len(report.errors)} error(s)); nothing "
+        click.echo(f"error: the mission failed validation ({n_errors} error(s)); nothing "
                    "was uploaded (use --force to upload it anyway)", err=True)
         sys.exit(3)
+    forced = None if report.passed else f"despite {n_errors} validation error(s) (--force)"
     items = read_items(mission_file)
+    if forced:
+        click.echo(f"uploading {mission_file} {forced}")
+    try:
+        held, ardusub = _upload(items, url, timeout, baud, mission_file, forced)
+    except AuvMissionError as exc:
+        if not forced:
+            raise
+        # the same error (and exit code), saying that this upload was forced
+        raise type(exc)(f"{exc}; the upload was forced {forced}") from None
+    click.echo(f"uploaded {len(items)} items (home and {len(items) - 1} mission items) and read "
+               "them back: identical" + (f" (allowing ArduSub's changes: "
+                                         f"{'; '.join(ARDUSUB_CHANGES)})" if ardusub else ""))
+    if forced:
+        click.echo(f"warning: {mission_file} is on the vehicle DESPITE {n_errors} validation "
+                   "error(s) (--force): read the findings above before the dive", err=True)
+
+
+def _upload(items, url, timeout, baud, mission_file, forced):
+    """Upload ``items``, read them back and compare: (what the vehicle holds, is it ArduSub)."""
+    from ..errors import LinkError, VehicleRefused
+    from ..link.compare import differences, holds
+    from ..link.protocol import Link
+
     click.echo(f"waiting for a heartbeat on {url} (up to {timeout:g} s)")
     with Link(url, heartbeat_timeout_s=timeout, baud=baud) as link:
         click.echo(f"vehicle: system {link.target_system}, component {link.target_component}"
@@ -114,17 +140,18 @@ def upload(mission_file, url, bathy_path, vehicle, force, area, avoid, avoid_buf
         bar = _bar("read back", len(items))
         try:
             held = link.download(progress=lambda n: bar.update(n - bar.n))
+        except LinkError as exc:
+            raise LinkError(f"{exc}; the vehicle accepted the mission but it could not be read "
+                            "back to compare: upload again before the dive") from None
         finally:
             bar.close()
         diffs = differences(items, held, ardusub=link.is_ardusub)
     if diffs:
         for d in diffs:
             click.echo(f"  read back: {d}")
-        raise VehicleRefused(f"the vehicle does not hold {mission_file} as validated "
+        # under --force the file was not validated: it can only be held "as uploaded"
+        held_as = "as uploaded" if forced else "as validated"
+        raise VehicleRefused(f"the vehicle does not hold {mission_file} {held_as} "
                              f"({len(diffs)} difference(s), first: {diffs[0]}); {holds(held)}; "
                              "upload again, and do not dive this mission until they agree")
-    click.echo(f"uploaded {len(items)} items (home and {len(items) - 1} mission items) and read "
-               "them back: identical" + (f" (allowing ArduSub's changes: "
-                                         f"{', '.join(ARDUSUB_CHANGES)})" if link.is_ardusub else ""))
-    if not report.passed:
-        click.echo("  uploaded DESPITE validation errors (--force)")
+    return held, link.is_ardusub

@@ -50,7 +50,7 @@ class Item:
         return f"item {self.seq} ({self.name})"
 
 
-def _f32(v) -> float:
+def wire_f32(v) -> float:
     """A float32 from the wire as the shortest decimal that is that float32 (-19.96, not
     -19.959999084)."""
     return float(str(np.float32(v)))
@@ -61,10 +61,10 @@ def item_from_message(msg) -> Item:
     if msg.get_type() == "MISSION_ITEM_INT":
         lat, lon = msg.x / 1e7, msg.y / 1e7
     else:
-        lat, lon = _f32(msg.x), _f32(msg.y)
+        lat, lon = wire_f32(msg.x), wire_f32(msg.y)
     return Item(int(msg.seq), int(msg.frame), int(msg.command),
-                tuple(_f32(p) for p in (msg.param1, msg.param2, msg.param3, msg.param4)),
-                lat, lon, _f32(msg.z), int(msg.current), int(msg.autocontinue))
+                tuple(wire_f32(p) for p in (msg.param1, msg.param2, msg.param3, msg.param4)),
+                lat, lon, wire_f32(msg.z), int(msg.current), int(msg.autocontinue))
 
 
 def read_items(path) -> list:

@@ -9,11 +9,21 @@ most ``item_timeout_s`` for its answer and is sent again up to ``retries`` times
 is not fatal; any other error ACK is (:class:`~auvmission.errors.VehicleRefused`, naming the
 result and the item). No answer at all is a :class:`~auvmission.errors.LinkError`.
 
+A lost link is one :class:`~auvmission.errors.LinkError` and nothing on the terminal, the same
+words on every transport ("the link to the vehicle on URL was lost after item N (why): check the
+link"). pymavlink prints on its own when a TCP link ends ("EOF on TCP socket" on every read
+that returns nothing, so a closed link floods the terminal until the timeouts run out) and
+between its connection attempts; the connection's EOF and disconnect handlers are replaced on
+the instance to raise at the first EOF instead, its reads turn a socket error into the
+``LinkError``, and a TCP connection is attempted once at a time, quietly, until the heartbeat
+timeout. On UDP nothing says the vehicle went away: the retries and timeouts find it.
+
 We speak as a ground station: system 255, component 190 (``MAV_COMP_ID_MISSIONPLANNER``).
 """
 
 from __future__ import annotations
 
+import socket
 import time
 
 from pymavlink import mavutil
@@ -27,6 +37,10 @@ GCS_COMPONENT = ML.MAV_COMP_ID_MISSIONPLANNER
 ITEM_TIMEOUT_S = 1.5
 RETRIES = 5
 HEARTBEAT_EVERY_S = 1.0
+#: Pause between two attempts to open a TCP connection nothing accepts yet.
+CONNECT_RETRY_S = 0.5
+#: URL prefixes of the stream sockets pymavlink connects to (``mavtcp``, ``mavuds``).
+_STREAM = ("tcp:", "uds:", "unix:")
 
 
 def result_name(code: int) -> str:
@@ -38,25 +52,82 @@ class Link:
     """A connection to one autopilot, found by its heartbeat."""
 
     def __init__(self, url: str, heartbeat_timeout_s: float = 10.0, baud: int = 115200,
-                 item_timeout_s: float = ITEM_TIMEOUT_S, retries: int = RETRIES):
+                 item_timeout_s: float | None = None, retries: int | None = None):
         self.url = url
-        self.item_timeout_s = item_timeout_s
-        self.retries = retries
-        try:
-            self.conn = mavutil.mavlink_connection(url, baud=baud, source_system=GCS_SYSTEM,
-                                                   source_component=GCS_COMPONENT,
-                                                   autoreconnect=False)
-        except Exception as exc:  # pymavlink raises OSError, ValueError, serial errors, ...
-            raise InputError(f"--connect {url}: cannot open the link ({exc}); give a pymavlink "
-                             "URL such as udpin:0.0.0.0:14550, tcp:HOST:PORT or /dev/ttyACM0")
+        # the module's values at call time (not at import), so that one place sets them
+        self.item_timeout_s = ITEM_TIMEOUT_S if item_timeout_s is None else item_timeout_s
+        self.retries = RETRIES if retries is None else retries
         self._last_hb = 0.0
         self.target_system = self.target_component = None
         self.autopilot = self.vehicle_type = None
+        self._stage = "while waiting for its heartbeat"
+        end = time.monotonic() + heartbeat_timeout_s
+        self.conn = self._open(baud, heartbeat_timeout_s, end)
+        self._guard()
         try:
-            self._wait_heartbeat(heartbeat_timeout_s)
+            self._wait_heartbeat(heartbeat_timeout_s, end)
         except BaseException:
             self.close()
             raise
+
+    def _open(self, baud, timeout_s, end):
+        """The pymavlink connection; a TCP port that refuses is tried again until ``end``."""
+        url = self.url
+        stream = url.startswith(_STREAM)
+        # one attempt per call: between its own attempts pymavlink prints "... sleeping"
+        extra = {"retries": 0} if stream else {}
+        while True:
+            try:
+                return mavutil.mavlink_connection(url, baud=baud, source_system=GCS_SYSTEM,
+                                                  source_component=GCS_COMPONENT,
+                                                  autoreconnect=False, **extra)
+            except OSError as exc:
+                if not stream or isinstance(exc, socket.gaierror):
+                    raise self._cannot_open(exc) from None
+                if isinstance(exc, ConnectionRefusedError) and time.monotonic() < end:
+                    time.sleep(CONNECT_RETRY_S)  # the vehicle may still be starting
+                    continue
+                raise LinkError(f"nothing accepted a connection on {url} in {timeout_s:g} s "
+                                f"({exc.strerror or exc}): check that the vehicle (or its "
+                                "simulator) is running and the URL and port") from None
+            except Exception as exc:  # pymavlink raises ValueError, serial errors, ...
+                raise self._cannot_open(exc) from None
+
+    def _cannot_open(self, exc):
+        return InputError(f"--connect {self.url}: cannot open the link ({exc}); give a pymavlink "
+                          "URL such as udpin:0.0.0.0:14550, tcp:HOST:PORT or /dev/ttyACM0")
+
+    def _lost(self, why) -> LinkError:
+        """The one error of a lost link, whatever the transport."""
+        who = "the vehicle" if self.target_system is not None else "an autopilot"
+        return LinkError(f"the link to {who} on {self.url} was lost {self._stage} ({why}): "
+                         "check the link")
+
+    def _guard(self):
+        """Make the connection raise :meth:`_lost` where pymavlink would print (and go on)."""
+        conn = self.conn
+
+        def closed():
+            who = "the vehicle" if self.target_system is not None else "the other end"
+            raise self._lost(f"{who} closed the connection")
+
+        def reset():
+            raise self._lost("the connection was reset")
+
+        if hasattr(conn, "handle_eof"):  # mavtcp, mavuds: called on each read of b"" / ECONNRESET
+            conn.handle_eof = closed
+            conn.handle_disconnect = reset
+        recv = conn.recv
+
+        def guarded_recv(n=None):
+            try:
+                return recv(n)
+            except LinkError:
+                raise
+            except OSError as exc:  # a socket or serial error pymavlink passes on
+                raise self._lost(exc.strerror or exc) from None
+
+        conn.recv = guarded_recv
 
     # ------------------------------------------------------------------ plumbing
     def close(self):
@@ -81,8 +152,7 @@ class Link:
             self.mav.heartbeat_send(ML.MAV_TYPE_GCS, ML.MAV_AUTOPILOT_INVALID, 0, 0, 0)
             self._last_hb = now
 
-    def _wait_heartbeat(self, timeout_s):
-        end = time.monotonic() + timeout_s
+    def _wait_heartbeat(self, timeout_s, end):
         while True:
             left = end - time.monotonic()
             if left <= 0:
@@ -123,8 +193,13 @@ class Link:
             return msg
 
     # ------------------------------------------------------------------ protocol
+    def _silent(self) -> LinkError:
+        """The vehicle answered none of the tries of one message."""
+        return self._lost(f"no answer to {self.retries + 1} tries of {self.item_timeout_s:g} s")
+
     def clear(self):
         """``MISSION_CLEAR_ALL``, until acknowledged."""
+        self._stage = "at MISSION_CLEAR_ALL"
         for _ in range(self.retries + 1):
             self.mav.mission_clear_all_send(self.target_system, self.target_component)
             ack = self._recv("MISSION_ACK", self.item_timeout_s)
@@ -134,8 +209,7 @@ class Link:
                 raise VehicleRefused(f"the vehicle refused to clear its mission: "
                                      f"{result_name(ack.type)}")
             return
-        raise LinkError(f"no answer to MISSION_CLEAR_ALL on {self.url} after {self.retries + 1} "
-                        "tries: check the link")
+        raise self._silent()
 
     def _send_item(self, it: Item):
         self.mav.mission_item_int_send(
@@ -147,6 +221,7 @@ class Link:
         """Send ``items`` (item 0 the home); ``progress(n_sent)`` after each new item."""
         count = len(items)
         self.clear()
+        self._stage = "after MISSION_COUNT"
         self.mav.mission_count_send(self.target_system, self.target_component, count)
         last = None  # seq of the last item sent; None: the count
         tries = 0
@@ -157,10 +232,7 @@ class Link:
             if msg is None:
                 tries += 1
                 if tries > self.retries:
-                    what = "MISSION_COUNT" if last is None else f"item {last}"
-                    raise LinkError(f"the vehicle stopped answering after {what} "
-                                    f"({self.retries + 1} tries of {self.item_timeout_s:g} s): "
-                                    "check the link")
+                    raise self._silent()
                 if last is None:
                     self.mav.mission_count_send(self.target_system, self.target_component, count)
                 else:
@@ -184,6 +256,7 @@ class Link:
             seq = int(msg.seq)
             if not 0 <= seq < count:
                 raise VehicleRefused(f"the vehicle asked for item {seq} of a {count}-item mission")
+            self._stage = f"after item {seq}"
             self._send_item(items[seq])
             last, tries = seq, 0
             if seq > highest:
@@ -194,6 +267,7 @@ class Link:
     def download(self, progress=None) -> list:
         """The items the vehicle holds (item 0 its home)."""
         count = None
+        self._stage = "at MISSION_REQUEST_LIST"
         for _ in range(self.retries + 1):
             self.mav.mission_request_list_send(self.target_system, self.target_component)
             msg = self._recv("MISSION_COUNT", self.item_timeout_s)
@@ -201,11 +275,11 @@ class Link:
                 count = int(msg.count)
                 break
         if count is None:
-            raise LinkError(f"no answer to MISSION_REQUEST_LIST on {self.url} after "
-                            f"{self.retries + 1} tries: check the link")
+            raise self._silent()
         out = []
         for seq in range(count):
             got = None
+            self._stage = f"while reading item {seq} of {count} from the vehicle"
             for _ in range(self.retries + 1):
                 self.mav.mission_request_int_send(self.target_system, self.target_component, seq)
                 end = time.monotonic() + self.item_timeout_s
@@ -225,8 +299,7 @@ class Link:
                 if got is not None:
                     break
             if got is None:
-                raise LinkError(f"the vehicle did not send item {seq} of {count} "
-                                f"({self.retries + 1} tries): check the link")
+                raise self._silent()
             out.append(got)
             if progress is not None:
                 progress(seq + 1)

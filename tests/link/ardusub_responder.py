@@ -2,9 +2,13 @@
 ArduSub 4.1.2 as it was seen in software-in-the-loop (``FORMATS.md``), over a real UDP socket.
 
 It sends heartbeats (submarine, ArduPilot) to the ground station's port, as a BlueROV2's
-companion computer does to ``udpin:0.0.0.0:14550`` (or listens on TCP, ``transport="tcp"``); item 0 is home and reads back as its own
-home; it stores items as ArduSub does (param2 of NAV_WAYPOINT dropped, the frame of DO_ items 0,
-z kept to whole centimetres) and asks for items with ``MISSION_REQUEST`` (``request="int"``:
+companion computer does to ``udpin:0.0.0.0:14550`` (or listens on TCP, ``transport="tcp"``, as
+SITL does); item 0 is home and reads back as its own home (``home=(0.0, 0.0, 0.0)``: as before
+the GPS home is set). It stores items as ArduSub's ``AP_Mission`` does, written here from the
+firmware's rules rather than from ``auvmission.link.compare`` so that the tests check one against
+the other: param2 of NAV_WAYPOINT dropped, the frame of DO_ items 0, param4 of NAV_LAND 1, z kept
+as an int32 of centimetres (``packet.z * 100.0f``, a float32 product, truncated toward zero) and
+sent back as ``alt / 100.0f``. It asks for items with ``MISSION_REQUEST`` (``request="int"``:
 ``MISSION_REQUEST_INT``). An item it has not asked for gets ``MAV_MISSION_INVALID_SEQUENCE`` and
 the request again, as ArduPilot answers it.
 
@@ -13,7 +17,9 @@ Fault modes (``fault``, at item ``at``): ``drop`` (the request for the item is l
 for in that order), ``invalid_sequence`` (a spurious INVALID_SEQUENCE ACK after the item),
 ``refuse`` (the item is refused with ``refuse_with``, MAV_MISSION_UNSUPPORTED by default; items
 before it stay stored, as ArduPilot writes each item when it arrives), ``mute_after`` (stops
-answering anything after the item, heartbeats go on), ``corrupt`` (stores the item 1 m further
+answering anything after the item, heartbeats go on), ``close_after`` (the vehicle goes away
+after storing the item: on TCP it closes the connection, as a killed SITL does; on UDP it closes
+its socket and sends nothing more, heartbeats included), ``corrupt`` (stores the item 1 m further
 north: the read-back must catch it).
 """
 
@@ -23,6 +29,7 @@ import socket
 import threading
 import time
 
+import numpy as np
 from pymavlink import mavutil
 
 ML = mavutil.mavlink
@@ -47,6 +54,7 @@ class ArduSubResponder:
                  refuse_with=ML.MAV_MISSION_UNSUPPORTED, system=1, component=1, home=HOME,
                  transport="udp"):
         self.port = port
+        self.transport = transport
         self.request = request
         self.fault = fault
         self.at = at
@@ -66,6 +74,8 @@ class ArduSubResponder:
         self._dropped = False
         self._spurious = False
         self._muted = False
+        self._gone = False
+        self._leave = threading.Event()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
 
@@ -82,6 +92,11 @@ class ArduSubResponder:
     def _run(self):
         last_hb = 0.0
         while not self._stop.is_set():
+            if self._leave.is_set() and not self._gone:
+                self._go_away()
+            if self._gone:
+                time.sleep(0.05)
+                continue
             now = time.monotonic()
             if now - last_hb > 0.2:
                 self._send(lambda: self.conn.mav.heartbeat_send(
@@ -94,6 +109,24 @@ class ArduSubResponder:
                 msg = None
             if msg is not None and msg.get_type() != "BAD_DATA":
                 self._handle(msg)
+
+    def leave(self, timeout=5.0):
+        """Go away now, as ``close_after`` does after an item (done by the vehicle's thread)."""
+        self._leave.set()
+        end = time.monotonic() + timeout
+        while not self._gone and time.monotonic() < end:
+            time.sleep(0.01)
+
+    def _go_away(self):
+        """Close the link as a vehicle that is switched off (or a SITL that is killed) does."""
+        self._gone = True
+        if self.transport == "tcp":
+            if self.conn.port is not None:
+                self.conn.port.close()  # the ground station reads EOF (or a reset)
+                self.conn.port = None
+            self.conn.listen.close()  # and cannot connect again
+        else:
+            self.conn.port.close()
 
     def _send(self, fn):
         try:
@@ -163,6 +196,9 @@ class ArduSubResponder:
                 if self.fault == "corrupt" and seq == self.at:
                     self.stored[seq]["x"] += 90  # 9e-6 degrees, 1 m
             self._pos += 1
+            if self.fault == "close_after" and seq == self.at:
+                self._go_away()
+                return
             if self.fault == "mute_after" and seq == self.at:
                 self._muted = True
                 return
@@ -187,21 +223,36 @@ class ArduSubResponder:
             if t == "MISSION_REQUEST_INT":
                 self._send(lambda: self.conn.mav.mission_item_int_send(
                     255, 190, seq, it["frame"], it["command"], int(seq == 0), 1, *it["params"],
-                    it["x"], it["y"], it["z"]))
+                    it["x"], it["y"], self._z(it)))
             else:
                 self._send(lambda: self.conn.mav.mission_item_send(
                     255, 190, seq, it["frame"], it["command"], int(seq == 0), 1, *it["params"],
-                    it["x"] / 1e7, it["y"] / 1e7, it["z"]))
+                    it["x"] / 1e7, it["y"] / 1e7, self._z(it)))
+
+    @staticmethod
+    def _z(it):
+        """z on the wire: the home's as given, an item's ``alt / 100.0f`` (float32)."""
+        if "alt_cm" in it:
+            return float(np.float32(it["alt_cm"]) / np.float32(100.0))
+        return it["z"]
 
     def _keep(self, msg):
         """What ArduSub 4.1.2 stores of an item."""
         params = [msg.param1, msg.param2, msg.param3, msg.param4]
         if msg.command == ML.MAV_CMD_NAV_WAYPOINT:
             params[1] = 0.0  # the acceptance radius is not stored
+        if msg.command == ML.MAV_CMD_NAV_LAND:
+            params[3] = 1.0  # 1 on read-back whatever was sent (0 and 7 seen in SITL)
         if msg.get_type() == "MISSION_ITEM_INT":
             x, y = int(msg.x), int(msg.y)
         else:
             x, y = int(round(msg.x * 1e7)), int(round(msg.y * 1e7))
+        # cmd.content.location.alt = packet.z * 100.0f: the product in float32, its conversion
+        # to int32 truncates toward zero (C++ float-to-integer conversion)
+        alt_cm = int(np.float32(msg.z) * np.float32(100.0))
         return dict(seq=int(msg.seq), frame=0 if _is_do(msg.command) else int(msg.frame),
-                    command=int(msg.command), params=params, x=x, y=y,
-                    z=round(float(msg.z) * 100.0) / 100.0)
+                    command=int(msg.command), params=params, x=x, y=y, alt_cm=alt_cm)
+
+    def held_z(self, seq):
+        """The z the vehicle sends back for stored item ``seq``, as the wire's float32."""
+        return self._z(self.stored[seq])
