@@ -100,6 +100,11 @@ def upload(mission_file, url, bathy_path, vehicle, force, area, avoid, avoid_buf
         click.echo(f"uploading {mission_file} {forced}")
     try:
         held, ardusub = _upload(items, url, timeout, baud, mission_file, forced)
+    except KeyboardInterrupt:
+        # not "nothing was written": the vehicle may hold part of the mission
+        click.echo("interrupted during the upload; what the vehicle now holds is unknown (part "
+                   "of the mission may be on it): upload again before the dive", err=True)
+        sys.exit(130)
     except AuvMissionError as exc:
         if not forced:
             raise

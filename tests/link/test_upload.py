@@ -349,3 +349,21 @@ def test_comparison_rules():
                                                    for i in (2, 3))])
         assert len(d) == 1 and what in d[0], d
     assert "holds 3 items" in differences(sent, kept[:3])[0]
+
+
+def test_ctrl_c_during_the_upload_says_the_vehicle_may_hold_part_of_it(dive, crop_path,
+                                                                      monkeypatch):
+    port = free_udp_port()
+    sent = []
+
+    def interrupted(self, items, progress=None):
+        sent.append(len(items))
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Link, "upload", interrupted)
+    with ArduSubResponder(port):
+        res = upload(dive, crop_path, port)
+    assert sent and res.exit_code == 130, res.output + res.stderr
+    err = res.stderr.strip().splitlines()[-1]
+    assert "interrupted during the upload" in err and "nothing was written" not in err
+    assert "upload again before the dive" in err and "Traceback" not in res.output
