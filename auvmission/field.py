@@ -7,6 +7,13 @@
   (``--avoid-buffer``, default the vehicle's ``zone_buffer_m``) of one.
 * Both may also come from a QGroundControl ``.plan`` geofence: inclusion polygons and circles are
   the operating area (their union), exclusion ones are no-go zones.
+* What is read: GeoJSON Polygon and MultiPolygon geometries (holes included), alone, in
+  Features, FeatureCollections or GeometryCollections, [lon, lat] in degrees; QGroundControl
+  polygons ([lat, lon] vertices) and circles. Anything else is refused with one line naming the
+  file, the zone and the JSON path of the value at fault: coordinates that are not numbers
+  (numeric strings included), NaN or Infinity, outside lon/lat degrees; rings of fewer than 3
+  distinct points or without area; a Feature without a geometry; other geometry types. A
+  self-intersecting polygon is refused, not repaired: which repair was meant cannot be known.
 * **Navigation drift**: the vehicle's fix comes from GPS at the surface at launch; from there its
   horizontal error grows with the distance travelled, ``r(s) = initial_position_error_m +
   nav_drift_pct / 100 * s`` (:class:`Drift`). Wherever the vehicle may really be, within ``r(s)``
@@ -21,6 +28,7 @@ pre-filter; every decision near the limit is made on the exact geometry.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from dataclasses import dataclass, field
@@ -243,15 +251,216 @@ class FieldGeometry:
 
 
 # ---------------------------------------------------------------------------- reading files
+# Zone and area files come from users (drawn in QGIS, exported from a chart, hand-edited, saved
+# by QGroundControl) and a wrong zone is a safety problem, so every part of them is checked
+# before it is used: each refusal is one line naming the file, the zone and the JSON path of the
+# offending value. Coordinates must be JSON numbers (strings, even numeric ones, booleans, null,
+# NaN and Infinity are refused: a value that is not a number means the file is not what it
+# seems); rings need at least 3 distinct points; a self-intersecting polygon is refused, not
+# repaired, since which repair the user meant cannot be known; holes and MultiPolygons are
+# read; a Feature without a geometry is refused (it is a zone that was never drawn).
+
+#: What an unsupported vector file is, named in the refusal so that the fix is clear.
+_OTHER_VECTOR = {".shp": "a shapefile", ".shx": "a shapefile", ".dbf": "a shapefile's table",
+                 ".gpkg": "a GeoPackage", ".kml": "KML", ".kmz": "KMZ", ".gpx": "GPX",
+                 ".dxf": "DXF", ".tif": "a raster", ".tiff": "a raster"}
+_MISSING = object()
+_REEXPORT = "re-export it from QGIS as GeoJSON (EPSG:4326)"
+_RESAVE = "save the plan again from QGroundControl"
+
+
+@dataclass(frozen=True)
+class _Syntax:
+    """How a file lists a position, and the fix for a bad one."""
+
+    position: str
+    lonlat: bool  # [lon, lat] (GeoJSON) or [lat, lon] (QGroundControl)
+    fix: str
+
+
+_GEOJSON = _Syntax("[lon, lat]", True,
+                   "GeoJSON positions are [lon, lat] numbers in degrees (EPSG:4326)")
+_QGC = _Syntax("[lat, lon]", False,
+               "QGroundControl lists fence vertices as [lat, lon] numbers in degrees")
+
+
 def _fail(src, what) -> InputError:
     return InputError(f"{src}: {what}")
 
 
-def _check_lonlat(src, where, coords):
-    a = np.asarray(coords, dtype=float).reshape(-1, 2)
-    if not np.isfinite(a).all() or (np.abs(a[:, 0]) > 180).any() or (np.abs(a[:, 1]) > 90).any():
-        raise _fail(src, f"{where} has coordinates that are not lon/lat degrees; export it as "
-                         "GeoJSON in EPSG:4326")
+def _at(name, path) -> str:
+    """A place in a file as messages name it: the zone's name, then the JSON path to it."""
+    return f"{name} ({path})" if path else name
+
+
+def _join(path, key) -> str:
+    return f"{path}{key}" if key.startswith("[") or not path else f"{path}.{key}"
+
+
+def _show(v) -> str:
+    """A JSON value as a message names it: its JSON kind and, when short, itself."""
+    if v is _MISSING:
+        return "missing"
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return f"{'true' if v else 'false'} (a boolean)"
+    if isinstance(v, str):
+        return f"the string {json.dumps(v if len(v) <= 24 else v[:21] + '...')}"
+    if isinstance(v, float) and not math.isfinite(v):
+        return "NaN" if math.isnan(v) else ("Infinity" if v > 0 else "-Infinity")
+    if isinstance(v, (int, float)):
+        s = repr(v)
+        return f"the number {s if len(s) <= 24 else s[:21] + '...'}"
+    if isinstance(v, list):
+        return "an empty list" if not v else f"a list of {len(v)}"
+    if isinstance(v, dict):
+        return "an object"
+    return type(v).__name__
+
+
+def _is_number(v) -> bool:
+    # bool is an int in Python; JSON true/false are not numbers
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _number_text(v: str) -> bool:
+    """Whether a string spells a finite number (so that the fix is to drop its quotes)."""
+    try:
+        return math.isfinite(float(v))
+    except ValueError:
+        return False
+
+
+def _finite(v) -> bool:
+    try:
+        return math.isfinite(float(v))
+    except OverflowError:  # an integer beyond any float
+        return False
+
+
+def _coordinate(v, src, at, syn: _Syntax) -> float:
+    """A coordinate: a finite JSON number."""
+    if not _is_number(v):
+        if isinstance(v, str) and _number_text(v):
+            hint = " (write it without the quotes)"
+        elif isinstance(v, list):
+            hint = " (one level of brackets too many?)"
+        else:
+            hint = ""
+        raise _fail(src, f"{at} is {_show(v)}; coordinates must be numbers{hint}; {syn.fix}")
+    if not _finite(v):
+        raise _fail(src, f"{at} is {_show(v)}; coordinates must be finite numbers; {syn.fix}")
+    return float(v)
+
+
+def _position(v, src, name, path, syn: _Syntax) -> tuple:
+    """(lon, lat) of a position, checked: two numbers in degrees (a third, an altitude, is
+    allowed and not used)."""
+    at = _at(name, path)
+    if not isinstance(v, list):
+        hint = " (one level of brackets missing?)" if _is_number(v) else ""
+        raise _fail(src, f"{at} is {_show(v)}, not a position {syn.position}{hint}; {syn.fix}")
+    if v and all(isinstance(c, list) for c in v):
+        raise _fail(src, f"{at} is a list of lists, not a position {syn.position} (one level of "
+                         f"brackets too many?); {syn.fix}")
+    if len(v) not in (2, 3):
+        raise _fail(src, f"{at} has {len(v)} value(s); a position is {syn.position}"
+                         f"{' (an altitude may follow)' if syn.lonlat else ''}; {syn.fix}")
+    vals = [_coordinate(c, src, _at(name, _join(path, f"[{k}]")), syn) for k, c in enumerate(v)]
+    lon, lat = (vals[0], vals[1]) if syn.lonlat else (vals[1], vals[0])
+    if abs(lon) > 180 or abs(lat) > 90:
+        fix = ("export it as GeoJSON in EPSG:4326" if syn.lonlat else
+               "QGroundControl lists vertices as [lat, lon] in degrees")
+        raise _fail(src, f"{at} has coordinates that are not lon/lat degrees (lon {lon:.6g}, "
+                         f"lat {lat:.6g}); {fix}")
+    return lon, lat
+
+
+def _plain_positions(v, syn: _Syntax):
+    """(n, 2) lon/lat of a list of positions when every one is plainly good (lists of 2 or 3
+    finite numbers in degrees), else None. The fast way through a large outline: only when this
+    fails is each position looked at, to say which one is wrong and how."""
+    # type(), not isinstance(): JSON true/false are Python bools, and bool is an int (and
+    # map/set keep the loops out of Python, for outlines of a million points)
+    lengths = set(map(len, v)) if v and set(map(type, v)) == {list} else None
+    if not lengths or not lengths <= {2, 3}:
+        return None
+    if not set(map(type, itertools.chain.from_iterable(v))) <= {int, float}:
+        return None
+    try:
+        if lengths == {2}:
+            a, alt = np.array(v, dtype=float), np.zeros(0)
+        else:
+            a = np.array([q[:2] for q in v], dtype=float)
+            alt = np.array([q[2] for q in v if len(q) == 3], dtype=float)
+    except OverflowError:  # an integer beyond any float
+        return None
+    if not (np.isfinite(a).all() and np.isfinite(alt).all()):
+        return None
+    ll = a if syn.lonlat else a[:, ::-1]
+    if (np.abs(ll[:, 0]) > 180).any() or (np.abs(ll[:, 1]) > 90).any():
+        return None
+    return ll
+
+
+def _distinct(pts) -> int:
+    """How many distinct points ``pts`` (n, 2) holds, counted up to 3."""
+    if not len(pts):
+        return 0
+    other = (pts != pts[0]).any(axis=1)
+    if not other.any():
+        return 1
+    third = other & (pts != pts[other][0]).any(axis=1)
+    return 3 if third.any() else 2
+
+
+def _collinear(pts) -> bool:
+    """Whether the points (n, 2), at least 2 distinct, all lie on one line."""
+    d = pts - pts[0]
+    far = d[np.argmax(np.abs(d).sum(axis=1))]
+    return bool((d[:, 0] * far[1] - d[:, 1] * far[0] == 0).all())
+
+
+def _ring(v, src, name, path, syn: _Syntax):
+    """The (lon, lat) points of a ring, (n, 2): at least 3 distinct ones (the first may be
+    repeated last, as GeoJSON does, or not, as QGroundControl does)."""
+    at = _at(name, path)
+    if not isinstance(v, list):
+        raise _fail(src, f"{at} is {_show(v)}, not a list of positions {syn.position}; "
+                         f"{syn.fix}")
+    pts = _plain_positions(v, syn)
+    if pts is None:  # something is wrong: the first bad position says what
+        pts = np.array([_position(q, src, name, _join(path, f"[{k}]"), syn)
+                        for k, q in enumerate(v)], dtype=float).reshape(-1, 2)
+    n = _distinct(pts)
+    if n < 3:
+        raise _fail(src, f"{at} has fewer than 3 distinct points ({n}); a polygon needs at "
+                         "least 3 corners")
+    return pts
+
+
+def _polygon(v, src, name, path, syn: _Syntax) -> Polygon:
+    """A lon/lat polygon of its rings (the outline, then any holes)."""
+    if not isinstance(v, list) or not v:
+        raise _fail(src, f"{_at(name, path)} is {_show(v)}, not a list of rings (the outline "
+                         f"[{syn.position}, ...], then any holes); {syn.fix}")
+    paths = [_join(path, f"[{k}]") for k in range(len(v))]
+    rings = [_ring(r, src, name, at, syn) for r, at in zip(v, paths)]
+    return _shape(rings, src, name, path, paths)
+
+
+def _shape(rings, src, name, path, ring_paths) -> Polygon:
+    """The polygon of checked (lon, lat) rings, refused when it has no area or is invalid."""
+    for r, at in zip(rings, ring_paths):
+        if _collinear(r):
+            raise _fail(src, f"{_at(name, at)} has no area (its points lie on one line)")
+    poly = Polygon(rings[0], rings[1:])
+    if not poly.is_valid:
+        raise _fail(src, f"{_at(name, path)} is not a valid polygon "
+                         f"({shapely.is_valid_reason(poly)}); fix it (QGIS: Vector > Geometry "
+                         "Tools > Check Validity)")
+    return poly
 
 
 def _project(geom_ll, crs, src, where):
@@ -262,7 +471,11 @@ def _project(geom_ll, crs, src, where):
         t = np.linspace(0, 1, 21)[1:, None]
         d = np.vstack([pts[:1]] + [a + t * (b - a) for a, b in zip(pts[:-1], pts[1:])])
         x, y = from_lonlat(crs, d[:, 0], d[:, 1])
-        return np.column_stack([x, y])
+        xy = np.column_stack([x, y])
+        if not np.isfinite(xy).all():  # e.g. a pole, in a projection that cannot reach it
+            raise _fail(src, f"{where} cannot be projected into the bathymetry's CRS; check "
+                             "that it is near the dive site")
+        return xy
 
     polys = list(geom_ll.geoms) if isinstance(geom_ll, MultiPolygon) else [geom_ll]
     out = []
@@ -279,60 +492,134 @@ def _project(geom_ll, crs, src, where):
 
 def _geojson_polygons(obj, src):
     """[(name, lon/lat shapely (Multi)Polygon)] of a GeoJSON object (FeatureCollection, Feature
-    or geometry); other geometry types are refused."""
+    or geometry, GeometryCollections of them included); other geometry types are refused."""
     out = []
 
-    def visit(o, name):
-        kind = o.get("type") if isinstance(o, dict) else None
+    def visit(o, name, path):
+        at = _at(name, path) if path else "the file"
+        if not isinstance(o, dict):
+            if not path:
+                raise _fail(src, f"holds {_show(o)} at its top level, not a GeoJSON object; give "
+                                 "a FeatureCollection, a Feature or a Polygon or MultiPolygon "
+                                 "geometry (or a QGroundControl .plan)")
+            raise _fail(src, f"{at} is {_show(o)}, not a GeoJSON object (a Feature or a "
+                             f"geometry); {_REEXPORT}")
+        kind = o.get("type", _MISSING)
+        if kind is _MISSING:
+            if not path and ("fileType" in o or "geoFence" in o):
+                raise _fail(src, f"fileType is {_show(o.get('fileType', _MISSING))}, not "
+                                 "\"Plan\": not a QGroundControl .plan (nor GeoJSON: no 'type'); "
+                                 f"{_RESAVE}")
+            raise _fail(src, f"{at} is not a GeoJSON object (no 'type'); give a "
+                             "FeatureCollection, a Feature or a Polygon or MultiPolygon geometry")
+        if not isinstance(kind, str):
+            raise _fail(src, f"{_at(name, _join(path, 'type'))} is {_show(kind)}, not a GeoJSON "
+                             f"type name; {_REEXPORT}")
         if kind == "FeatureCollection":
-            for i, f in enumerate(o.get("features") or []):
-                props = (f or {}).get("properties") or {}
-                visit(f, str(props.get("name") or props.get("id") or f"feature {i + 1}"))
+            feats = o.get("features", _MISSING)
+            if not isinstance(feats, list):
+                raise _fail(src, f"{_join(path, 'features')} is {_show(feats)}, not a list of "
+                                 f"Features; {_REEXPORT}")
+            for i, f in enumerate(feats):
+                props = f.get("properties") if isinstance(f, dict) else None
+                props = props if isinstance(props, dict) else {}  # null or odd: no name
+                visit(f, str(props.get("name") or props.get("id") or f"feature {i + 1}"),
+                      _join(path, f"features[{i}]"))
         elif kind == "Feature":
-            visit(o.get("geometry") or {}, name)
+            g = o.get("geometry", _MISSING)
+            if g is None or g is _MISSING:
+                raise _fail(src, f"{_at(name, _join(path, 'geometry'))} is {_show(g)}: a zone or "
+                                 "an area needs a Polygon or MultiPolygon geometry; draw it, or "
+                                 "delete the feature")
+            visit(g, name, _join(path, "geometry"))
         elif kind in ("Polygon", "MultiPolygon"):
-            _check_lonlat(src, name, [c for ring in _rings(o) for c in ring])
-            try:
-                out.append((name, shape(o)))
-            except (ValueError, TypeError, shapely.errors.GEOSException) as exc:
-                raise _fail(src, f"{name} is not a valid polygon ({exc})") from None
+            cpath = _join(path, "coordinates")
+            coords = o.get("coordinates", _MISSING)
+            if kind == "Polygon":
+                out.append((name, _polygon(coords, src, name, cpath, _GEOJSON)))
+                return
+            if not isinstance(coords, list) or not coords:
+                raise _fail(src, f"{_at(name, cpath)} is {_show(coords)}, not a list of polygons "
+                                 "(a MultiPolygon's coordinates are [polygon, ...], each a list "
+                                 f"of rings); {_REEXPORT}")
+            parts = [_polygon(c, src, name, _join(cpath, f"[{k}]"), _GEOJSON)
+                     for k, c in enumerate(coords)]
+            out.append((name, MultiPolygon(parts)))
         elif kind == "GeometryCollection":
-            for g in o.get("geometries") or []:
-                visit(g, name)
-        elif kind is None:
-            raise _fail(src, "not a GeoJSON object (no 'type')")
+            geoms = o.get("geometries", _MISSING)
+            if not isinstance(geoms, list) or not geoms:
+                raise _fail(src, f"{_at(name, _join(path, 'geometries'))} is {_show(geoms)}, not "
+                                 f"a list of Polygon or MultiPolygon geometries; {_REEXPORT}")
+            for k, g in enumerate(geoms):
+                visit(g, name, _join(path, f"geometries[{k}]"))
         else:
-            raise _fail(src, f"{name} is a {kind}; zones and areas must be polygons or "
-                             "multipolygons")
+            raise _fail(src, f"{at} is a {kind[:30]}; zones and areas must be polygons or "
+                             "multipolygons (GeoJSON Polygon or MultiPolygon geometries, alone "
+                             "or in Features)")
 
-    visit(obj, "geometry")
+    try:
+        visit(obj, "geometry", "")
+    except RecursionError:  # GeometryCollections nested past any real file
+        raise _fail(src, "is nested too deeply to be a zone or area file") from None
     return out
 
 
-def _rings(geom):
-    if geom["type"] == "Polygon":
-        return geom["coordinates"]
-    return [ring for poly in geom["coordinates"] for ring in poly]
+def _inclusion(o, src, name, path) -> bool:
+    # a string "false" would be truthy: a no-go zone read as the operating area
+    v = o.get("inclusion", True)  # QGroundControl's default
+    if not isinstance(v, bool):
+        raise _fail(src, f"{_at(name, _join(path, 'inclusion'))} is {_show(v)}; it must be true "
+                         "(inside the fence: the operating area) or false (a no-go zone)")
+    return v
+
+
+def _qgc_list(fence, key, src):
+    v = fence.get(key)
+    if v is None:  # absent or null: none of them
+        return []
+    if not isinstance(v, list):
+        raise _fail(src, f"geoFence.{key} is {_show(v)}, not a list; QGroundControl writes "
+                         f"\"{key}\": [...] (empty when there are none)")
+    return v
 
 
 def _qgc_fence(obj, src):
-    """([(name, lon/lat geometry, inclusion)]) of a QGroundControl .plan geofence."""
-    fence = obj.get("geoFence") or {}
+    """([(name, lon/lat geometry, inclusion)]) of a QGroundControl .plan geofence; a circle's
+    geometry is ``("circle", lat, lon, radius_m)``."""
+    fence = obj.get("geoFence")
+    if fence is None:  # no geofence (or null): nothing in it
+        return []
+    if not isinstance(fence, dict):
+        raise _fail(src, f"geoFence is {_show(fence)}, not an object; QGroundControl writes "
+                         "{\"circles\": [...], \"polygons\": [...], \"version\": 2}")
     out = []
-    for i, p in enumerate(fence.get("polygons") or []):
-        pts = p.get("polygon") or []
-        if len(pts) < 3:
-            raise _fail(src, f"geofence polygon {i + 1} has fewer than 3 points")
-        ll = [(float(q[1]), float(q[0])) for q in pts]  # QGC lists [lat, lon]
-        _check_lonlat(src, f"geofence polygon {i + 1}", ll)
-        out.append((f"geofence polygon {i + 1}", Polygon(ll), bool(p.get("inclusion", True))))
-    for i, c in enumerate(fence.get("circles") or []):
-        circ = c.get("circle") or {}
-        centre, radius = circ.get("center"), circ.get("radius")
-        if not centre or radius is None or not float(radius) > 0:
-            raise _fail(src, f"geofence circle {i + 1} needs a centre and a positive radius")
-        out.append((f"geofence circle {i + 1}", ("circle", float(centre[0]), float(centre[1]),
-                                                 float(radius)), bool(c.get("inclusion", True))))
+    for i, p in enumerate(_qgc_list(fence, "polygons", src)):
+        name, path = f"geofence polygon {i + 1}", f"geoFence.polygons[{i}]"
+        if not isinstance(p, dict):
+            raise _fail(src, f"{_at(name, path)} is {_show(p)}, not an object with 'polygon' "
+                             f"and 'inclusion'; {_RESAVE}")
+        inclusion = _inclusion(p, src, name, path)
+        ring = _ring(p.get("polygon", _MISSING), src, name, _join(path, "polygon"), _QGC)
+        poly = _shape([ring], src, name, _join(path, "polygon"), [_join(path, "polygon")])
+        out.append((name, poly, inclusion))
+    for i, c in enumerate(_qgc_list(fence, "circles", src)):
+        name, path = f"geofence circle {i + 1}", f"geoFence.circles[{i}]"
+        if not isinstance(c, dict):
+            raise _fail(src, f"{_at(name, path)} is {_show(c)}, not an object with 'circle' and "
+                             f"'inclusion'; {_RESAVE}")
+        inclusion = _inclusion(c, src, name, path)
+        circ = c.get("circle", _MISSING)
+        cpath = _join(path, "circle")
+        if not isinstance(circ, dict):
+            raise _fail(src, f"{_at(name, cpath)} is {_show(circ)}; a circle is "
+                             "{\"center\": [lat, lon], \"radius\": metres}")
+        lon, lat = _position(circ.get("center", _MISSING), src, name, _join(cpath, "center"),
+                             _QGC)
+        radius = circ.get("radius", _MISSING)
+        if not (_is_number(radius) and _finite(radius) and radius > 0):
+            raise _fail(src, f"{_at(name, _join(cpath, 'radius'))} is {_show(radius)}; give the "
+                             "circle's radius in metres, a positive number")
+        out.append((name, ("circle", lat, lon, float(radius)), inclusion))
     return out
 
 
@@ -372,11 +659,31 @@ def _read(path):
     if not p.exists():
         raise InputError(f"{p}: no such file; give a GeoJSON polygon file or a QGroundControl "
                          ".plan with a geofence")
+    if p.is_dir():
+        raise InputError(f"{p}: is a directory; give a GeoJSON polygon file or a QGroundControl "
+                         ".plan with a geofence")
+    other = _OTHER_VECTOR.get(p.suffix.lower())
+    fix = (f"it looks like {other}: export it from QGIS as GeoJSON in EPSG:4326" if other
+           else "give GeoJSON or a QGroundControl .plan")
     try:
-        return p, json.loads(p.read_text(encoding="utf-8-sig"))
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise InputError(f"{p}: not valid JSON ({str(exc).splitlines()[0]}); give GeoJSON or a "
-                         "QGroundControl .plan") from None
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise InputError(f"{p}: cannot be read ({exc.strerror or exc}); {fix}") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{p}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset "
+                         f"{exc.start}); " + (fix if other else "GeoJSON and .plan files are "
+                                              "UTF-8 JSON: save it as UTF-8")) from None
+    if not text.strip():
+        raise InputError(f"{p}: the file is empty; give a GeoJSON polygon file or a "
+                         "QGroundControl .plan with a geofence")
+    try:
+        return p, json.loads(text)
+    except RecursionError:
+        raise InputError(f"{p}: nested too deeply to be GeoJSON or a .plan; {fix}") from None
+    except ValueError as exc:
+        raise InputError(f"{p}: not valid JSON ({str(exc).splitlines()[0]}); {fix}") from None
 
 
 def _is_qgc(obj) -> bool:
@@ -387,40 +694,57 @@ def _to_projected(item, crs, src):
     name, g = item[0], item[1]
     if isinstance(g, tuple) and g[0] == "circle":
         _, lat, lon, radius = g
-        _check_lonlat(src, name, [(lon, lat)])
         x, y = from_lonlat(crs, np.array([lon]), np.array([lat]))
+        if not (np.isfinite(x).all() and np.isfinite(y).all()):
+            raise _fail(src, f"{name} cannot be projected into the bathymetry's CRS; check that "
+                             "it is near the dive site")
         return Point(float(x[0]), float(y[0])).buffer(radius, quad_segs=QUAD_SEGS)
     return _project(g, crs, src, name)
 
 
+def _union(geoms, src, what):
+    # overlapping parts of a MultiPolygon are not checked one against another when read; their
+    # union can still fail where the geometry is degenerate
+    try:
+        return unary_union(geoms)
+    except shapely.errors.GEOSException as exc:
+        raise _fail(src, f"the {what} cannot be combined ({str(exc).splitlines()[0]}); check "
+                         "its polygons (QGIS: Vector > Geometry Tools > Check Validity)") from None
+
+
+def _fence_items(obj, p, inclusion: bool):
+    items = [it for it in _qgc_fence(obj, p) if it[2] == inclusion]
+    if not items:
+        kind = "inclusion" if inclusion else "exclusion"
+        raise _fail(p, f"the plan's geofence has no {kind} polygon or circle; draw one in "
+                       "QGroundControl's GeoFence tab, or give a GeoJSON file")
+    return items
+
+
+def _geojson_items(obj, p):
+    items = _geojson_polygons(obj, p)
+    if not items:
+        raise _fail(p, "holds no polygon; draw the polygons (GeoJSON Polygon or MultiPolygon, "
+                       "lon/lat) or leave the option out")
+    return items
+
+
 def read_zones(path, crs) -> list:
     """No-go zones of a GeoJSON file (every polygon) or a QGroundControl .plan (its exclusion
-    polygons and circles), projected into ``crs``."""
+    polygons and circles), projected into ``crs``. A file that is not one is refused with an
+    :class:`~auvmission.errors.InputError` naming the file and the offending value."""
     p, obj = _read(path)
-    if _is_qgc(obj):
-        items = [it for it in _qgc_fence(obj, p) if not it[2]]
-        if not items:
-            raise _fail(p, "the plan's geofence has no exclusion polygon or circle")
-    else:
-        items = _geojson_polygons(obj, p)
-        if not items:
-            raise _fail(p, "holds no polygon")
+    items = _fence_items(obj, p, False) if _is_qgc(obj) else _geojson_items(obj, p)
     return [Zone(it[0], _to_projected(it, crs, p)) for it in items]
 
 
 def read_area(path, crs):
     """The operating area of a GeoJSON file (the union of its polygons) or a QGroundControl
-    .plan (the union of its inclusion polygons and circles), projected into ``crs``."""
+    .plan (the union of its inclusion polygons and circles), projected into ``crs`` (refusals
+    as :func:`read_zones`)."""
     p, obj = _read(path)
-    if _is_qgc(obj):
-        items = [it for it in _qgc_fence(obj, p) if it[2]]
-        if not items:
-            raise _fail(p, "the plan's geofence has no inclusion polygon or circle")
-    else:
-        items = _geojson_polygons(obj, p)
-        if not items:
-            raise _fail(p, "holds no polygon")
-    return unary_union([_to_projected(it, crs, p) for it in items])
+    items = _fence_items(obj, p, True) if _is_qgc(obj) else _geojson_items(obj, p)
+    return _union([_to_projected(it, crs, p) for it in items], p, "operating area")
 
 
 def is_area_file(text) -> bool:
@@ -456,7 +780,8 @@ def plan_geofence_field(path, crs, buffer_m=0.0) -> FieldGeometry | None:
         return None
     inside = [_to_projected(it, crs, p) for it in items if it[2]]
     zones = [Zone(it[0], _to_projected(it, crs, p)) for it in items if not it[2]]
-    return FieldGeometry(crs=crs, area=unary_union(inside) if inside else None, zones=tuple(zones),
+    area = _union(inside, p, "geofence's inclusion area") if inside else None
+    return FieldGeometry(crs=crs, area=area, zones=tuple(zones),
                          buffer_m=buffer_m, area_source=str(p) if inside else None,
                          zones_source=str(p) if zones else None)
 

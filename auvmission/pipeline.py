@@ -21,7 +21,7 @@ from .errors import FeatureError, InputError
 from .features import encoded
 from .features.geometric import geometric_features
 from .features.raster import FeatureRaster
-from .field import field_geometry, read_area
+from .field import field_geometry, is_area_file, read_area
 from .geo import WGS84, crs_to_string, parse_crs, transform_xy
 from .plan import SurveyPlan
 from .planners import Termination, default_iterations, get_planner, plan_multistart
@@ -176,9 +176,10 @@ def parse_point(value, bathy, flag: str, latlon: bool | None = None) -> np.ndarr
 
 
 def _area_for_crop(area):
-    """``--area`` as the raster reader takes it: a QGroundControl .plan's inclusion fence becomes
-    its lon/lat polygon; anything else goes as it is."""
-    if area is not None and str(area).lower().endswith(".plan"):
+    """``--area`` as the raster reader takes it: a polygon file (GeoJSON, or a QGroundControl
+    .plan's inclusion fence) is read by the field readers first, which check every value and
+    name the file in one line, and goes on as its lon/lat polygon; a box goes as it is."""
+    if area is not None and isinstance(area, (str, Path)) and is_area_file(area):
         return mapping(read_area(area, WGS84))
     return area
 
