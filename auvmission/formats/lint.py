@@ -14,6 +14,7 @@ import numpy as np
 from pymavlink import mavutil
 
 from ..findings import ERROR, WARNING, Finding
+from ..payload import firmware_trigger_distance_m
 
 M = mavutil.mavlink
 
@@ -128,8 +129,6 @@ def _camera_rules(seq, command, params, vehicle, where) -> list:
     ArduSub build, but only the autopilot's camera library runs it (the official ArduSub 4.1
     build has none), and it takes the trigger distance as whole metres toward zero
     (``AP_Camera::set_trigger_distance(uint32_t)``), so 0.9998 switches triggering off."""
-    from ..payload import firmware_trigger_distance_m
-
     payload = getattr(vehicle, "payload", None)
     name = ARDUSUB_CAMERA[command]
     control = getattr(payload, "camera_control", None)
