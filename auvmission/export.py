@@ -4,9 +4,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from . import formats
 from .errors import ValidationFailed
 from .formats import lint
+from .geo import to_lonlat
 from .io import atomic_write, check_output
 from .mission import Mission
 from .validate import validate
@@ -37,7 +40,10 @@ def export_plan(plan, vehicle, bathymetry, path, fmt=None, vertical_mode=None, f
     """Turn ``plan`` into ``vehicle``'s mission, replay it, and write it to ``path``.
 
     ``field``: the operating area and no-go zones the gate checks (default: the plan's own); a
-    QGroundControl ``.plan`` also carries them as its geofence.
+    QGroundControl ``.plan`` also carries them as its geofence. The gate also checks the dive's
+    ends against the launch and the recovery point the plan was made with (``launch``,
+    ``recover``, ``recover_radius_m`` of a :class:`~auvmission.plan.SurveyPlan`); a ``.plan``
+    carries the recovery point as its rally point.
     The mission is written only when the validator passes it (warnings allowed) or ``force``;
     otherwise :class:`ValidationFailed` (exit code 3) carries the report. Nothing is written
     unless everything before the write succeeded, and the write is atomic.
@@ -56,12 +62,19 @@ def export_plan(plan, vehicle, bathymetry, path, fmt=None, vertical_mode=None, f
         field = plan.field_geometry()
     if "field" in entry.options and field is not None and not field.empty:
         writer_opts = {"field": field, **writer_opts}  # a .plan carries them as its geofence
+    # the plan's launch and recovery, in the bathymetry's CRS (the plan's: Mission.from_plan
+    # refuses any other)
+    launch, recover = getattr(plan, "launch", None), getattr(plan, "recover", None)
+    if "recover" in entry.options and recover is not None:
+        lon, lat = to_lonlat(bathymetry.crs, np.array([recover[0]]), np.array([recover[1]]))
+        writer_opts = {"recover": (float(lat[0]), float(lon[0])), **writer_opts}  # its rally point
     text = formats.write_text(mission, name, vehicle, **writer_opts)
     findings = lint_text(text, name, vehicle) if entry.vehicle_loads else []
     # Replay what the vehicle will actually load: the file's own numbers, read back.
     reread = entry.read_text(text, str(path))
     report = validate(reread, bathymetry, vehicle, format_findings=findings, source=str(path),
-                      field=field)
+                      field=field, launch=launch, recover=recover,
+                      recover_radius_m=getattr(plan, "recover_radius_m", None))
     if not report.passed and not force:
         raise ValidationFailed(
             f"the mission failed validation ({len(report.errors)} error(s)); nothing was written "

@@ -69,6 +69,15 @@ class Drift:
     def none(self) -> bool:
         return self.initial_m == 0.0 and self.rate == 0.0
 
+    def recovery_allowed_m(self, radius_m: float, along_m: float, tolerance_m: float) -> float:
+        """How far from the recovery point a dive of ``along_m`` metres may end: within the
+        recovery radius with all of the drift radius inside it where the radius leaves room for
+        it, and always within the waypoint tolerance (no mission brings the vehicle nearer than
+        its last waypoint). The one definition the validator's ``recovery_position`` rule and
+        the planners' way back both use."""
+        r = float(self.radius(along_m))
+        return max(float(radius_m) - r, min(float(radius_m), float(tolerance_m)))
+
 
 @dataclass(frozen=True)
 class Zone:

@@ -45,6 +45,11 @@ RULES = {
                                 "as a different trigger distance"),
     "imaging_altitude": (WARNING, "over an imaged leg the altitude leaves the band where the "
                                   "images overlap and are usable"),
+    "launch_position": (ERROR, "the mission does not start at the launch (farther than the "
+                               "vehicle's initial position error)"),
+    "recovery_position": (ERROR, "the mission does not end within the recovery radius, the "
+                                 "navigation drift at the end included where the radius leaves "
+                                 "room for it"),
 }
 
 @dataclass
@@ -138,6 +143,17 @@ class Report:
             lines.append(energy.describe(t))
         if "images" in t:
             lines.append(payload.describe(t))
+        ends = []
+        if "launch_distance_m" in t:
+            ends.append(f"start {t['launch_distance_m']:.1f} m from the launch (within "
+                        f"{t['launch_tolerance_m']:g} m)")
+        if "recovery_distance_m" in t:
+            ends.append(f"end {t['recovery_distance_m']:.1f} m from the recovery point (radius "
+                        f"{t['recovery_radius_m']:g} m), the vehicle surfacing within "
+                        f"{t['recovery_surfacing_within_m']:.1f} m of it (drift radius "
+                        f"{t['recovery_drift_radius_m']:.1f} m)")
+        if ends:
+            lines.append("; ".join(ends))
         lines += [
             f"minimum altitude {_fmt(t['min_altitude_m'])} m at {_fmt(t['min_altitude_along_m'], 0)} m "
             f"along track, maximum depth {_fmt(t['max_depth_m'])} m",

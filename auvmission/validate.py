@@ -43,7 +43,8 @@ error; ``energy_reserve``: error (the dive's energy eats into the battery's rese
 warning; with a ``[payload]`` in the profile, ``payload_switching``: warning (the payload off
 over a survey leg or on over a transit, legs with length) and ``imaging_altitude``: warning
 (over an imaged leg the altitude below :func:`~auvmission.payload.min_valid_altitude_m` or above
-the payload's ``max_altitude_m``).
+the payload's ``max_altitude_m``); with a launch or a recovery point, ``launch_position`` and
+``recovery_position``: error (:func:`_dive_end_findings`).
 """
 
 from __future__ import annotations
@@ -108,9 +109,12 @@ def _pos(v) -> bool:
 
 # ---------------------------------------------------------------------------- replay
 def validate(mission, bathymetry, vehicle, format_findings=None, source=None,
-             field=None) -> Report:
+             field=None, launch=None, recover=None, recover_radius_m=None) -> Report:
     """Replay ``mission`` over ``bathymetry`` for ``vehicle`` and return the :class:`Report`;
-    ``field``: the operating area and no-go zones (:class:`auvmission.field.FieldGeometry`)."""
+    ``field``: the operating area and no-go zones (:class:`auvmission.field.FieldGeometry`);
+    ``launch`` and ``recover``: projected (x, y) in the bathymetry's CRS where the dive is
+    launched and recovered, ``recover_radius_m`` (default: the waypoint tolerance) how near the
+    recovery point it must end (:func:`_dive_end_findings`); None: not checked."""
     wps = list(mission.waypoints)
     if len(wps) < 2:
         raise InputError("the mission has fewer than two waypoints; nothing to validate")
@@ -215,6 +219,9 @@ def validate(mission, bathymetry, vehicle, format_findings=None, source=None,
     radius = drift.radius(s)
     profile.drift_radius = radius
     findings += _field_findings(place, field, s, px, py, leg, radius)
+    end_findings, end_totals = _dive_end_findings(place, xy, s, radius, vehicle, launch, recover,
+                                                  recover_radius_m)
+    findings += end_findings
     if not drift.none:
         findings += _drift_seafloor_findings(place, bathymetry, wps, s, px, py, leg, depth,
                                              radius, vehicle, known, underwater, profile)
@@ -290,6 +297,7 @@ def validate(mission, bathymetry, vehicle, format_findings=None, source=None,
         **power,
         "reserve_pct": vehicle.reserve_fraction * 100.0,
         "imaging_s": imaging_s,
+        **end_totals,
     }
     if imaging is not None:
         totals.update(imaging)
@@ -473,9 +481,78 @@ def _drift_seafloor_findings(place, bathymetry, wps, s, px, py, leg, depth, radi
     return out
 
 
-def validate_file(path, bathymetry, vehicle, fmt=None, mission=None, field=None) -> Report:
+def _dive_end_findings(place, xy, s, radius, vehicle, launch, recover, recover_radius_m):
+    """``launch_position`` and ``recovery_position``: the dive's ends, measured on the replay,
+    against where the boat launches and recovers the vehicle; returns ``(findings, totals)``.
+
+    The start (the surface point the vehicle dives from: a MAVLink file's home, the first
+    waypoint of any other) must be within the vehicle's initial position error of the launch
+    (never less than its waypoint tolerance, for a profile without drift): the drift model
+    starts from a GPS fix at the launch good to that error, so a nearer start is the launch as
+    far as the vehicle can tell, and a farther one a mission made for another launch.
+
+    The end (the last waypoint, where the vehicle surfaces) is ``d`` from the recovery point,
+    and the vehicle really surfaces anywhere within the drift radius ``r`` at the end of the
+    replayed track. The end must be within the recovery radius ``R`` (default: the waypoint
+    tolerance ``tol``), and where ``R`` leaves room for the drift, all of it must fit: ``d + r
+    <= R``. No mission can place the vehicle better than on its last waypoint, reached within
+    ``tol``, so an end within ``min(R, tol)`` of the recovery point passes whatever the drift:
+    with the default radius the end must be the recovery point as the vehicle navigates, and
+    the drift, which no mission removes, is the boat's to cover (``recovery_surfacing_within_m``
+    in the totals, ``d + r``). In all: the end passes iff ``d <= max(R - r, min(R, tol))``.
+    """
+    out, totals = [], {}
+    tol = float(vehicle.waypoint_tolerance_m)
+
+    def latlon(p):
+        lon, lat = to_lonlat(place.crs, np.array([float(p[0])]), np.array([float(p[1])]))
+        return f"{float(lat[0]):.6f}, {float(lon[0]):.6f}"
+
+    if launch is not None:
+        launch = np.asarray(launch, dtype=float).reshape(2)
+        d0 = float(np.hypot(*(xy[0] - launch)))
+        near = max(float(getattr(vehicle, "initial_position_error_m", 0.0) or 0.0), tol)
+        totals.update(launch_distance_m=d0, launch_tolerance_m=near)
+        if d0 > near + ZERO_LENGTH_M:
+            out.append(place.finding(
+                "launch_position", f"the mission starts {d0:.1f} m from the launch "
+                f"({latlon(launch)}), at {latlon(xy[0])}: {d0 - near:.1f} m beyond the "
+                f"{near:.1f} m the vehicle's position is known to at launch; start the mission "
+                "at the launch, or give the launch it was made for (--launch)",
+                d0, near, 0, xy[0], 0.0))
+    if recover is not None:
+        recover = np.asarray(recover, dtype=float).reshape(2)
+        big_r = tol if recover_radius_m is None else float(recover_radius_m)
+        d = float(np.hypot(*(xy[-1] - recover)))
+        r = float(radius[-1]) if np.size(radius) else 0.0
+        along = float(s[-1]) if np.size(s) else 0.0
+        allowed = Drift.of(vehicle).recovery_allowed_m(big_r, along, tol)
+        totals.update(recovery_distance_m=d, recovery_radius_m=big_r, recovery_drift_radius_m=r,
+                      recovery_allowed_m=allowed, recovery_surfacing_within_m=d + r)
+        if d > allowed + ZERO_LENGTH_M:
+            where = (f"the dive ends {d:.1f} m from the recovery point ({latlon(recover)}), at "
+                     f"{latlon(xy[-1])}")
+            if d > big_r + ZERO_LENGTH_M:
+                msg = (f"{where}: {d - big_r:.1f} m beyond the {big_r:.1f} m recovery radius (and "
+                       f"the vehicle surfaces anywhere within {r:.1f} m of its end, its drift "
+                       f"radius); end the mission within {allowed:.1f} m of the recovery point, "
+                       "or give the recovery it was made for (--recover, --recover-radius)")
+            else:
+                msg = (f"{where}, inside the {big_r:.1f} m recovery radius, but within the "
+                       f"{r:.1f} m drift radius there the vehicle may surface {d + r:.1f} m from "
+                       f"it, {d + r - big_r:.1f} m beyond the radius; end the mission within "
+                       f"{allowed:.1f} m of the recovery point, or widen --recover-radius to "
+                       f"{d + r:.1f} m")
+            out.append(place.finding("recovery_position", msg, d, allowed, len(xy) - 1, xy[-1],
+                                     along))
+    return out, totals
+
+
+def validate_file(path, bathymetry, vehicle, fmt=None, mission=None, field=None, launch=None,
+                  recover=None, recover_radius_m=None) -> Report:
     """Read any supported mission file, lint it against the format rules, and replay it
-    (against ``field``'s operating area and no-go zones, when given).
+    (against ``field``'s operating area and no-go zones, and the launch and recovery point, when
+    given; as :func:`validate`).
 
     ``mission`` is the file already read (to avoid reading it twice)."""
     p = Path(path)
@@ -484,7 +561,7 @@ def validate_file(path, bathymetry, vehicle, fmt=None, mission=None, field=None)
     name = mission.source_format or (formats.get(fmt).name if fmt else None)
     format_findings = lint.lint_file(p, name, vehicle) if name else []
     return validate(mission, bathymetry, vehicle, format_findings=format_findings, source=str(p),
-                    field=field)
+                    field=field, launch=launch, recover=recover, recover_radius_m=recover_radius_m)
 
 
 def _check_same_place(lat, lon, bathy):

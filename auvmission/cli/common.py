@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import math
 import sys
 
 import click
@@ -110,49 +111,230 @@ def _apply(func, opts):
     return func
 
 
-def _zone_options():
-    """``--recover-radius``, ``--avoid`` and ``--avoid-buffer`` (plan, export, evaluate and
-    campaign)."""
-    return [
-        click.option("--recover-radius", type=float, default=None, metavar="M",
-                     help="How near the recovery point the dive must end (m). Default: the "
-                     "vehicle's waypoint tolerance."),
-        click.option("--avoid", multiple=True, metavar="ZONES",
-                     help="No-go zones: a GeoJSON file of polygons (lon/lat), or a "
-                     "QGroundControl .plan (its exclusion fence). Repeatable."),
-        click.option("--avoid-buffer", type=float, default=None, metavar="M",
-                     help="Clearance kept from the no-go zones (m). Default: the vehicle's "
-                     "zone_buffer_m."),
-    ]
+# The field options: where the dive starts and ends, and what it must keep clear of. The
+# commands that plan take them as what to plan for (``"plan"``: plan, export, evaluate;
+# ``"campaign"``: several dives); the commands that check a mission file (``"validate"``,
+# ``"upload"``) as what the file must do. One declaration of each, its wording keyed by command.
+
+#: The commands that check a mission file, the other keys of the field options' wording.
+CHECKING_COMMANDS = ("validate", "upload")
+
+
+def _field_text(command: str, texts: dict, option: str) -> str:
+    """``texts[command]``; ``upload`` without an entry of its own takes validate's."""
+    if command in texts:
+        return texts[command]
+    if command == "upload" and "validate" in texts:
+        return texts["validate"]
+    raise ValueError(f"{option} is not declared for `{command}`")
+
+
+def launch_option(command: str):
+    """``--launch LAT,LON|E,N`` (repeatable for a campaign: one per dive)."""
+    text = _field_text(command, {
+        "plan": "Where the dive starts: LAT,LON in degrees or E,N in the raster's CRS. "
+                "Default: the informative start.",
+        "campaign": "Where a dive starts: LAT,LON in degrees or E,N in the raster's CRS. "
+                    "Repeatable: one per dive, or one for all. Default: the informative start "
+                    "of each dive.",
+        "validate": "Where the vehicle is launched: LAT,LON in degrees or E,N in the raster's "
+                    "CRS; the mission must start within the vehicle's initial position error "
+                    "of it (rule launch_position). Default for a plan: the launch it was made "
+                    "with; else not checked (a MAVLink file's home is its start).",
+        "upload": "Where the vehicle is launched: LAT,LON in degrees or E,N in the raster's "
+                  "CRS; the mission must start within the vehicle's initial position error of "
+                  "it (rule launch_position). Default: not checked (the file's home is its "
+                  "start).",
+    }, "--launch")
+    many = {"multiple": True} if command == "campaign" else {}
+    return click.option("--launch", "launch", default=None, metavar="LAT,LON|E,N", help=text,
+                        **many)
+
+
+def recover_option(command: str):
+    """``--recover LAT,LON|E,N|launch``."""
+    return click.option("--recover", default=None, metavar="LAT,LON|E,N|launch",
+                        help=_field_text(command, {
+                            "plan": "Where the dive must end (within --recover-radius), or "
+                                    "'launch'. The whole track, the way back included, fits the "
+                                    "budget.",
+                            "campaign": "Where every dive must end (within --recover-radius), "
+                                        "or 'launch' (each dive's own launch).",
+                            "validate": "Where the vehicle is recovered: LAT,LON, E,N, or "
+                                        "'launch' (--launch, else the plan's launch or a MAVLink "
+                                        "file's home); the mission must end within "
+                                        "--recover-radius of it, navigation drift included (rule "
+                                        "recovery_position). Default for a plan: the recovery it "
+                                        "was made with; for a QGroundControl .plan: its rally "
+                                        "point; else not checked.",
+                            "upload": "Where the vehicle is recovered: LAT,LON, E,N, or "
+                                      "'launch' (--launch, else the file's home); the mission "
+                                      "must end within --recover-radius of it, navigation drift "
+                                      "included (rule recovery_position). Default for a "
+                                      "QGroundControl .plan: its rally point; else not checked.",
+                        }, "--recover"))
+
+
+def recover_radius_option(command: str):
+    """``--recover-radius M`` (default: the vehicle's waypoint tolerance)."""
+    planned = ("How near the recovery point the dive must end (m). Default: the vehicle's "
+               "waypoint tolerance.")
+    return click.option("--recover-radius", type=float, default=None, metavar="M",
+                        help=_field_text(command, {
+                            "plan": planned, "campaign": planned,
+                            "validate": "How near the recovery point the dive must end (m); "
+                                        "where the radius leaves room for it, the drift radius "
+                                        "at the end must fit inside it too. Default: the "
+                                        "plan's, else the vehicle's waypoint tolerance.",
+                            "upload": "How near the recovery point the dive must end (m); "
+                                      "where the radius leaves room for it, the drift radius "
+                                      "at the end must fit inside it too. Default: the "
+                                      "vehicle's waypoint tolerance.",
+                        }, "--recover-radius"))
+
+
+def avoid_option(command: str):
+    """``--avoid ZONES``, repeatable."""
+    planned = ("No-go zones: a GeoJSON file of polygons (lon/lat), or a QGroundControl .plan "
+               "(its exclusion fence). Repeatable.")
+    return click.option("--avoid", multiple=True, metavar="ZONES", help=_field_text(command, {
+        "plan": planned, "campaign": planned,
+        "validate": "No-go zones (GeoJSON polygons, or a .plan's exclusion fence); repeatable. "
+                    "Default for a plan: its own; for a QGroundControl .plan mission: its "
+                    "geofence.",
+        "upload": "No-go zones the validation checks (as for `validate`); repeatable.",
+    }, "--avoid"))
+
+
+def avoid_buffer_option(command: str):
+    """``--avoid-buffer M`` (default: the vehicle's zone_buffer_m)."""
+    planned = "Clearance kept from the no-go zones (m). Default: the vehicle's zone_buffer_m."
+    return click.option("--avoid-buffer", type=float, default=None, metavar="M",
+                        help=_field_text(command, {
+                            "plan": planned, "campaign": planned, "upload": planned,
+                            "validate": "Clearance kept from the no-go zones (m). Default: the "
+                                        "plan's, else the vehicle's zone_buffer_m.",
+                        }, "--avoid-buffer"))
+
+
+def operating_area_option(command: str):
+    """``--area POLYGON`` of the commands that check a mission file (the planning commands'
+    --area also crops the raster: :func:`area_option`)."""
+    return click.option("--area", default=None, metavar="POLYGON", help=_field_text(command, {
+        "validate": "Operating area (GeoJSON polygon, or a QGroundControl .plan's inclusion "
+                    "fence) the track, turn arcs included, must stay in. Default for a plan: its "
+                    "own; for a QGroundControl .plan mission: its geofence.",
+        "upload": "Operating area the validation checks (as for `validate`).",
+    }, "--area"))
 
 
 def field_options(func):
     """``--launch``, ``--recover``, ``--recover-radius``, ``--avoid`` and ``--avoid-buffer``:
     where the dive starts and ends, and what it must keep clear of (one definition for plan,
     export and evaluate)."""
-    return _apply(func, [
-        click.option("--launch", default=None, metavar="LAT,LON|E,N",
-                     help="Where the dive starts: LAT,LON in degrees or E,N in the raster's CRS. "
-                     "Default: the informative start."),
-        click.option("--recover", default=None, metavar="LAT,LON|E,N|launch",
-                     help="Where the dive must end (within --recover-radius), or 'launch'. The "
-                     "whole track, the way back included, fits the budget."),
-        *_zone_options(),
-    ])
+    return _apply(func, [opt("plan") for opt in (
+        launch_option, recover_option, recover_radius_option, avoid_option, avoid_buffer_option)])
 
 
-#: Help texts of the planning options that differ with the command: ``plan`` makes one plan,
-#: ``export`` plans in one step before writing, ``campaign`` plans several dives.
-_PLANNING_SCOPES = {
-    "plan": ("", "Seconds of planning in all, shared by the restarts (anytime).",
-             "Independent starts; the best by M_K is kept.", "Seed of every random choice."),
-    "one-step": ("One-step export: ", "Seconds of planning in all, shared by the restarts "
-                 "(anytime).", "Independent starts; the best by M_K is kept.",
-                 "Seed of every random choice."),
-    "dive": ("", "Seconds of planning per dive, shared by the restarts (anytime).",
-             "Independent starts per dive; the best by the objective is kept.",
-             "Seed of every random choice (dive k plans with seed + k - 1)."),
-}
+def check_field_options(func=None, *, command: str = "validate"):
+    """The field options of the commands that check a mission file (``command``: validate or
+    upload): ``--launch``, ``--recover`` and ``--recover-radius`` (where it must start and end,
+    :func:`dive_ends`), ``--area``, ``--avoid`` and ``--avoid-buffer``."""
+    if func is None:
+        return lambda f: check_field_options(f, command=command)
+    if command not in CHECKING_COMMANDS:
+        raise ValueError(f"unknown command {command!r}; one of {', '.join(CHECKING_COMMANDS)}")
+    return _apply(func, [opt(command) for opt in (
+        launch_option, recover_option, recover_radius_option, operating_area_option,
+        avoid_option, avoid_buffer_option)])
+
+
+def dive_ends(bathy, vehicle, launch=None, recover=None, recover_radius=None, plan=None,
+              mission=None, path=None) -> dict:
+    """The launch and recovery a mission is checked against, as
+    :func:`auvmission.validate.validate` takes them (``launch`` and ``recover`` projected into
+    ``bathy``'s CRS, ``recover_radius_m``; None: not checked).
+
+    Each comes from its option, parsed as ``plan`` parses it
+    (:func:`auvmission.pipeline.parse_point`), else from what ``plan`` (a
+    :class:`~auvmission.plan.SurveyPlan`) or the mission file at ``path`` records: a
+    QGroundControl ``.plan``'s one rally point is its recovery point, and a MAVLink file's home
+    (its start) is what ``--recover launch`` means when no launch is known. COLA2, CSV and the
+    map formats hold neither. What was taken from the record is said in one line."""
+    from ..errors import InputError
+
+    rec, home = _recorded_ends(bathy, plan, mission, path)
+
+    def point(value, flag):
+        from ..pipeline import parse_point
+
+        return [float(v) for v in parse_point(value, bathy, flag)]
+
+    launch_xy = point(launch, "--launch") if launch is not None else rec.get("launch")
+    if recover is None:
+        recover_xy = rec.get("recover")
+    elif recover.strip().lower() == "launch":
+        recover_xy = launch_xy if launch_xy is not None else home
+        if recover_xy is None:
+            raise InputError(f"--recover launch needs a --launch point: {path} does not record "
+                             "where the dive was launched")
+    else:
+        recover_xy = point(recover, "--recover")
+    radius = recover_radius
+    if radius is not None:
+        if not (math.isfinite(radius) and radius >= 0):
+            raise InputError(f"--recover-radius {radius!r}: give a distance >= 0 in metres")
+        if recover_xy is None:
+            raise InputError("--recover-radius applies to a recovery point, and none is known: "
+                             "give --recover LAT,LON (or E,N, or 'launch')")
+    elif recover_xy is not None:
+        radius = rec.get("recover_radius_m")
+    said = [(what, flag, xy) for what, flag, given, xy in (
+        ("launch", "--launch", launch, launch_xy),
+        ("recovery point", "--recover", recover, recover_xy)) if given is None and xy is not None]
+    if said:
+        from ..geo import to_lonlat
+
+        def ll(p):
+            lon, lat = to_lonlat(bathy.crs, [p[0]], [p[1]])
+            return f"{float(lat[0]):.6f},{float(lon[0]):.6f}"
+
+        r = vehicle.waypoint_tolerance_m if radius is None else radius
+        parts = [f"the {w} {ll(p)}" + (f" (radius {r:g} m)" if w == "recovery point" else "")
+                 for w, _, p in said]
+        flags = "/".join(f for _, f, _ in said)
+        click.echo(f"checked against {' and '.join(parts)} recorded in {path} ({flags} "
+                   f"replace{'s it' if len(said) == 1 else ' them'})")
+    return {"launch": launch_xy, "recover": recover_xy, "recover_radius_m": radius}
+
+
+def _recorded_ends(bathy, plan, mission, path):
+    """``(recorded, home)`` for :func:`dive_ends`: the ``launch``, ``recover`` and
+    ``recover_radius_m`` the plan or the file records, and a MAVLink file's home (projected)."""
+    if plan is not None:
+        # in the plan's CRS, which is the bathymetry's (Mission.from_plan refuses another)
+        return {"launch": plan.launch, "recover": plan.recover,
+                "recover_radius_m": plan.recover_radius_m}, None
+    fmt = getattr(mission, "source_format", None)
+    if fmt not in ("mavlink", "qgc-plan"):
+        return {}, None
+    from ..formats.mavlink import plan_recovery_point
+    from ..geo import from_lonlat
+
+    def xy(lat, lon):
+        x, y = from_lonlat(bathy.crs, [lon], [lat])
+        return [float(x[0]), float(y[0])]
+
+    home = xy(mission.waypoints[0].lat, mission.waypoints[0].lon)
+    rec = {}
+    if fmt == "qgc-plan":
+        lat, lon, n = plan_recovery_point(path)
+        if lat is not None:
+            rec["recover"] = xy(lat, lon)
+        elif n > 1:
+            click.echo(f"{path} has {n} rally points: which one is the recovery point is not "
+                       "known, so the end is not checked (give --recover)")
+    return rec, home
 
 
 def check_planner(name: str) -> None:
@@ -165,52 +347,224 @@ def check_planner(name: str) -> None:
         raise InputError(f"--planner {name!r}: choose one of {', '.join(names)}")
 
 
-def planning_options(func=None, *, scope: str = "dive"):
+# ---------------------------------------------------------------------------------------------
+# The options several commands share, each declared once here. What differs between the
+# commands (the help's wording, whether --budget is required, a file or a folder for -o) is
+# declared beside the option, keyed by the command: ``"plan"`` makes one plan, ``"export"`` plans
+# in one step before writing (its planning options' help starts "One-step export:"),
+# ``"campaign"`` plans several dives and ``"evaluate"`` runs several planners many times.
+
+#: The commands that plan, the keys of the per-command wording below.
+PLANNING_COMMANDS = ("plan", "export", "campaign", "evaluate")
+
+
+def _for(command: str, texts: dict, option: str):
+    """``texts[command]``; for ``export`` without an entry of its own, the plan's text after
+    "One-step export: " (export plans as ``plan`` does, in one step before writing)."""
+    if command not in PLANNING_COMMANDS:
+        raise ValueError(f"{option}: unknown command {command!r}; one of "
+                         f"{', '.join(PLANNING_COMMANDS)}")
+    if command in texts:
+        return texts[command]
+    if command == "export" and "plan" in texts:
+        text = texts["plan"]
+        return "One-step export: " + text[0].lower() + text[1:]
+    raise ValueError(f"{option} is not declared for `{command}`")
+
+
+def budget_option(command: str):
+    """``--budget`` (m): required where the command always plans (plan, campaign); optional for
+    a one-step export and for evaluate (which takes --budgets instead)."""
+    text, required = _for(command, {
+        "plan": ("Distance budget of the survey in metres (the plan is never longer).", True),
+        "export": ("One-step export: distance budget (m).", False),
+        "campaign": ("Distance budget of each dive in metres (no dive is longer).", True),
+        "evaluate": ("Distance budget of every path in metres (required unless --budgets).",
+                     False),
+    }, "--budget")
+    return click.option("--budget", type=float, required=required, default=None, help=text)
+
+
+class _PlannerOption(click.Option):
+    """``--planner``, whose help names the registered planners (the default first), read from
+    the registry when the help is shown: a new planner needs no edit here, and nothing is loaded
+    unless the help is shown."""
+
+    def __init__(self, *args, help_prefix: str = "", **kwargs):
+        super().__init__(*args, **kwargs)
+        self.help_prefix = help_prefix
+
+    def get_help_record(self, ctx):
+        from ..planners import planner_names
+
+        names = sorted(planner_names(), key=lambda n: n != self.default)
+        listed = ", ".join(names[:-1]) + " or " + names[-1] if len(names) > 1 else names[0]
+        self.help = f"{self.help_prefix}{listed}."
+        return super().get_help_record(ctx)
+
+
+def planner_option(command: str):
+    """``--planner`` (default rrt): one of the registered planners."""
+    prefix = _for(command, {"plan": "", "export": "One-step export: ", "campaign": ""},
+                  "--planner")
+    return click.option("--planner", cls=_PlannerOption, default="rrt", show_default=True,
+                        help_prefix=prefix)
+
+
+def features_option(command: str):
+    """``--features``: geometric, encoded, a feature raster or (where planned) an encoder."""
+    planned = ("'geometric' (slope, aspect, TRI, depth), 'encoded' (an autoencoder trained on "
+               "this site, cached), a feature raster from `auvmission features`, or an encoder "
+               "model (.pt).")
+    return click.option("--features", "features", default="geometric", show_default=True,
+                        help=_for(command, {
+                            "plan": planned, "campaign": planned,
+                            "evaluate": "'geometric', 'encoded' or a feature raster from "
+                                        "`auvmission features`.",
+                        }, "--features"))
+
+
+def iterations_option(command: str):
+    """``--iterations`` per start (default: the planner's own unless --time-limit)."""
+    planned = ("Iterations per start (templates: candidates). Default: the planner's own "
+               "(10000; templates 1000) unless --time-limit is given.")
+    return click.option("--iterations", type=int, default=None, help=_for(command, {
+        "plan": planned, "campaign": planned,
+        "evaluate": "Iterations per start. Default: each planner's own (10000; templates 1000 "
+                    "candidates) unless --time-limit is given.",
+    }, "--iterations"))
+
+
+def time_limit_option(command: str):
+    """``--time-limit`` (s), shared by the restarts."""
+    return click.option("--time-limit", type=float, default=None, help=_for(command, {
+        "plan": "Seconds of planning in all, shared by the restarts (anytime).",
+        "campaign": "Seconds of planning per dive, shared by the restarts (anytime).",
+        "evaluate": "Seconds of planning per run, shared by its restarts.",
+    }, "--time-limit"))
+
+
+def restarts_option(command: str):
+    """``--restarts`` (default 3): independent starts, the best kept."""
+    return click.option("--restarts", type=int, default=3, show_default=True, help=_for(command, {
+        "plan": "Independent starts; the best by M_K is kept.",
+        "campaign": "Independent starts per dive; the best by the objective is kept.",
+        "evaluate": "Starts per run; the best by M_K is kept (the paper uses 3).",
+    }, "--restarts"))
+
+
+def expansion_option(command: str):
+    """``--expansion`` (m): the planners' step."""
+    planned = ("Expansion distance (m). Default: budget/25, at least 4 cells, at most the "
+               "vehicle's longest leg.")
+    return click.option("--expansion", type=float, default=None, help=_for(command, {
+        "plan": planned, "campaign": planned}, "--expansion"))
+
+
+def seed_option(command: str):
+    """``--seed`` (default 0)."""
+    return click.option("--seed", type=int, default=0, show_default=True, help=_for(command, {
+        "plan": "Seed of every random choice.",
+        "campaign": "Seed of every random choice (dive k plans with seed + k - 1).",
+        "evaluate": "Seed of the feature space and of every run.",
+    }, "--seed"))
+
+
+def param_option(command: str):
+    """``--param``, repeatable: KEY=VALUE for the one planner, PLANNER.KEY=VALUE in evaluate."""
+    one = ("KEY=VALUE", "Planner parameter, repeatable (e.g. --param k_nearest=30).")
+    metavar, text = _for(command, {
+        "plan": one, "campaign": one,
+        "export": (one[0], "One-step export: planner parameter, repeatable (e.g. --param "
+                           "k_nearest=30)."),
+        "evaluate": ("PLANNER.KEY=VALUE", "Planner parameter, repeatable (e.g. --param "
+                                          "rrt.k_nearest=30)."),
+    }, "--param")
+    return click.option("--param", "params", multiple=True, metavar=metavar, help=text)
+
+
+def planning_options(func=None, *, command: str = "campaign"):
     """``--planner``, ``--features``, ``--iterations``, ``--time-limit``, ``--restarts``,
     ``--expansion``, ``--seed`` and ``--param``: how a plan is made, the same options for every
-    command that plans (``scope``: ``"plan"``, ``"one-step"`` for export, ``"dive"`` for the
-    commands that plan several dives; only the wording of the help differs)."""
+    command that makes plans with one planner (plan, export, campaign; only the wording of the
+    help differs)."""
     if func is None:
-        return lambda f: planning_options(f, scope=scope)
-    pre, time_help, restarts_help, seed_help = _PLANNING_SCOPES[scope]
+        return lambda f: planning_options(f, command=command)
+    return _apply(func, [opt(command) for opt in (
+        planner_option, features_option, iterations_option, time_limit_option, restarts_option,
+        expansion_option, seed_option, param_option)])
 
-    def say(text):
-        return pre + text[0].lower() + text[1:] if pre else text
 
-    opts = [
-        click.option("--planner", default="rrt", show_default=True,
-                     help=say("rrt, mcts, templates, transect or tsp.")),
-        click.option("--features", "features", default="geometric", show_default=True,
-                     help=say("'geometric' (slope, aspect, TRI, depth), 'encoded' (an "
-                              "autoencoder trained on this site, cached), a feature raster from "
-                              "`auvmission features`, or an encoder model (.pt).")),
-        click.option("--iterations", type=int, default=None,
-                     help=say("Iterations per start (templates: candidates). Default: the "
-                              "planner's own (10000; templates 1000) unless --time-limit is "
-                              "given.")),
-        click.option("--time-limit", type=float, default=None, help=say(time_help)),
-        click.option("--restarts", type=int, default=3, show_default=True,
-                     help=say(restarts_help)),
-        click.option("--expansion", type=float, default=None,
-                     help=say("Expansion distance (m). Default: budget/25, at least 4 cells, "
-                              "at most the vehicle's longest leg.")),
-        click.option("--seed", type=int, default=0, show_default=True, help=say(seed_help)),
-        click.option("--param", "params", multiple=True, metavar="KEY=VALUE",
-                     help=say("Planner parameter, repeatable (e.g. --param k_nearest=30).")),
-    ]
-    return _apply(func, opts)
+def habitat_option(command: str):
+    """``--habitat``: a habitat label GeoTIFF, for M_H."""
+    where = _for(command, {"plan": "summary", "evaluate": "table"}, "--habitat")
+    return click.option("--habitat", default=None, type=click.Path(dir_okay=False),
+                        help=f"Habitat label GeoTIFF: adds M_H (habitat classes visited) to the "
+                        f"{where}.")
+
+
+def output_option(command: str):
+    """``-o``/``--output`` (required): the file (plan, export) or folder (campaign, evaluate)
+    the command writes."""
+    folder, text = _for(command, {
+        "plan": (False, "Plan file to write (.geojson)."),
+        "export": (False, "Mission file to write (e.g. dive.xml, dive.waypoints, dive.plan, "
+                          "dive.csv)."),
+        "campaign": (True, "Folder to write into (created if missing): diveN.geojson, the diveN "
+                           "mission files, campaign.png, campaign.md and campaign.json."),
+        "evaluate": (True, "Folder for results.json, results.md and the figures (created if "
+                           "missing)."),
+    }, "--output")
+    kind = click.Path(file_okay=False) if folder else click.Path(dir_okay=False)
+    return click.option("-o", "--output", required=True, type=kind, help=text)
+
+
+def format_option(command: str):
+    """``--format``: the mission format written (default: the vehicle's)."""
+    return click.option("--format", "fmt", default=None, help=_for(command, {
+        "export": "cola2, cola2-v1, mavlink, qgc-plan, csv, geojson or kml. Default: from the "
+                  "output's extension, else the vehicle's default format.",
+        "campaign": "Mission format of the dive files. Default: the vehicle's default format.",
+    }, "--format"))
+
+
+def vertical_mode_option(command: str):
+    """``--vertical-mode``: hold the survey altitude or fly computed depths."""
+    return click.option("--vertical-mode", type=click.Choice(["altitude", "depth"]),
+                        default=None, help=_for(command, {
+                            "export": "Hold the survey altitude (only where the vehicle software "
+                                      "supports it) or fly computed depths. Default: altitude "
+                                      "when the vehicle and the format support it, else depth.",
+                            "campaign": "As for `export`: hold the survey altitude where the "
+                                        "vehicle and the format support it, else fly computed "
+                                        "depths.",
+                        }, "--vertical-mode"))
+
+
+def force_option(command: str):
+    """``--force``: write even what fails validation."""
+    return click.option("--force", is_flag=True, help=_for(command, {
+        "export": "Write the mission even if validation fails.",
+        "campaign": "Write the dive files even if a dive fails validation.",
+    }, "--force"))
+
+
+def launch_candidates_option(command: str):
+    """``--launch-candidates``: points where the boat can deploy (CSV lat,lon or GeoJSON)."""
+    return click.option("--launch-candidates", "launch_candidates", default=None,
+                        type=click.Path(dir_okay=False), help=_for(command, {
+                            "campaign": "Points where the boat can deploy: a CSV with lat,lon "
+                                        "columns or a GeoJSON of Points. Each dive is planned "
+                                        "from every one and starts from the one whose dive "
+                                        "gives the lowest campaign objective (M_K over all "
+                                        "dives so far).",
+                            "evaluate": "With --campaign: the launch points to choose from (a "
+                                        "CSV with lat,lon columns or a GeoJSON of Points).",
+                        }, "--launch-candidates"))
 
 
 def campaign_field_options(func):
     """:func:`field_options` for a campaign: ``--launch`` repeatable (one per dive, or one for
     all) and ``--recover launch`` meaning each dive's own launch."""
-    return _apply(func, [
-        click.option("--launch", "launch", multiple=True, metavar="LAT,LON|E,N",
-                     help="Where a dive starts: LAT,LON in degrees or E,N in the raster's CRS. "
-                     "Repeatable: one per dive, or one for all. Default: the informative "
-                     "start of each dive."),
-        click.option("--recover", default=None, metavar="LAT,LON|E,N|launch",
-                     help="Where every dive must end (within --recover-radius), or 'launch' "
-                     "(each dive's own launch)."),
-        *_zone_options(),
-    ])
+    return _apply(func, [opt("campaign") for opt in (
+        launch_option, recover_option, recover_radius_option, avoid_option, avoid_buffer_option)])

@@ -7,7 +7,14 @@ import sys
 
 import click
 
-from .common import crs_option, handle_errors, values_option, vehicle_option
+from .common import (
+    check_field_options,
+    crs_option,
+    dive_ends,
+    handle_errors,
+    values_option,
+    vehicle_option,
+)
 
 connect_option = click.option(
     "--connect", "url", required=True, metavar="URL",
@@ -45,24 +52,21 @@ def _what_it_holds(link):
               help="Bathymetry raster of the dive site, for the validation before the upload.")
 @vehicle_option(required=True)
 @click.option("--force", is_flag=True, help="Upload the mission even if validation fails.")
-@click.option("--area", default=None, metavar="POLYGON",
-              help="Operating area the validation checks (as for `validate`).")
-@click.option("--avoid", multiple=True, metavar="ZONES",
-              help="No-go zones the validation checks (as for `validate`); repeatable.")
-@click.option("--avoid-buffer", type=float, default=None, metavar="M",
-              help="Clearance kept from the no-go zones (m). Default: the vehicle's zone_buffer_m.")
+@check_field_options(command="upload")
 @timeout_option
 @baud_option
 @values_option
 @crs_option
 @handle_errors
-def upload(mission_file, url, bathy_path, vehicle, force, area, avoid, avoid_buffer, timeout,
-           baud, values, raster_crs):
+def upload(mission_file, url, bathy_path, vehicle, force, launch, recover, recover_radius, area,
+           avoid, avoid_buffer, timeout, baud, values, raster_crs):
     """Validate MISSION_FILE (.waypoints or .plan) and load it onto the vehicle at --connect
     over the MAVLink mission protocol, then read it back and compare it item by item.
 
     The validation is the gate, as for `export`: a failing mission is not uploaded (exit code 3)
-    unless --force; the vehicle accepts at upload items it will skip in flight. Item 0 is the
+    unless --force; the vehicle accepts at upload items it will skip in flight. It checks the
+    dive's ends as `validate` does: the start at --launch, the end within --recover-radius of
+    --recover (a .plan's rally point by default). Item 0 is the
     home. The read-back allows what ArduSub 4.1.2 changes (its own home, param2 of NAV_WAYPOINT
     0, the frame of DO_ items 0, param4 of NAV_LAND 1, z truncated toward zero to whole
     centimetres) and nothing else. Exit codes: 0 the vehicle holds the mission; 2 unusable
@@ -87,7 +91,9 @@ def upload(mission_file, url, bathy_path, vehicle, force, area, avoid, avoid_buf
     if avoid or area is not None:
         buffer_m = prof.zone_buffer_m if avoid_buffer is None else avoid_buffer
         field = field_geometry(bathy.crs, area=area, avoid=list(avoid) or None, buffer_m=buffer_m)
-    report = validate_file(mission_file, bathy, prof, mission=mission, field=field)
+    ends = dive_ends(bathy, prof, launch, recover, recover_radius, mission=mission,
+                     path=mission_file)
+    report = validate_file(mission_file, bathy, prof, mission=mission, field=field, **ends)
     click.echo(report.to_text() if report.findings else f"validation: {report.verdict}")
     n_errors = len(report.errors)
     if not report.passed and not force:

@@ -7,7 +7,9 @@ import sys
 import click
 
 from .common import (
+    check_field_options,
     crs_option,
+    dive_ends,
     handle_errors,
     overwrite_option,
     values_option,
@@ -33,22 +35,13 @@ from .common import (
               help="Also write the pre-dive report: one self-contained HTML file (verdict, map, "
               "dive profile, findings, vehicle limits, SHA-256 of the file and the bathymetry) "
               "that opens offline and prints.")
-@click.option("--area", default=None, metavar="POLYGON",
-              help="Operating area (GeoJSON polygon, or a QGroundControl .plan's inclusion "
-              "fence) the track, turn arcs included, must stay in. Default for a plan: its own; "
-              "for a QGroundControl .plan mission: its geofence.")
-@click.option("--avoid", multiple=True, metavar="ZONES",
-              help="No-go zones (GeoJSON polygons, or a .plan's exclusion fence); repeatable. "
-              "Default for a plan: its own; for a QGroundControl .plan mission: its geofence.")
-@click.option("--avoid-buffer", type=float, default=None, metavar="M",
-              help="Clearance kept from the no-go zones (m). Default: the plan's, else the "
-              "vehicle's zone_buffer_m.")
+@check_field_options(command="validate")
 @values_option
 @crs_option
 @overwrite_option
 @handle_errors
-def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, report_path, area,
-             avoid, avoid_buffer, values, raster_crs, overwrite):
+def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, report_path, launch,
+             recover, recover_radius, area, avoid, avoid_buffer, values, raster_crs, overwrite):
     """Replay MISSION_FILE (any mission file, or a plan from `auvmission plan`, turned into the
     vehicle's mission as `export` would) against the bathymetry and the vehicle before a dive.
 
@@ -56,7 +49,9 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
     climb and dive inclines, turns, leg lengths, the energy against the battery's reserve, the
     imaging payload (on over the survey legs, at an altitude where its images are valid), the
     operating area and no-go zones
-    (--area, --avoid), everything within the navigation-drift radius of the track, and the rules
+    (--area, --avoid), everything within the navigation-drift radius of the track, that the
+    dive starts at the launch and ends within --recover-radius of the recovery point, drift
+    included (--launch, --recover; a plan's own, a .plan's rally point), and the rules
     the vehicle's own software enforces. Exit code 0: pass (warnings allowed); 1: fail; 2: unusable input.
     """
     from .. import formats
@@ -84,7 +79,9 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
         bathy = plan_bathymetry(plan, mission_file, bathy_path, values=values, crs=raster_crs)
         field = given_field(bathy.crs, prof.zone_buffer_m) or plan.field_geometry()
         mission = Mission.from_plan(plan, prof, bathy)
-        report = validate(mission, bathy, prof, source=str(mission_file), field=field)
+        ends = dive_ends(bathy, prof, launch, recover, recover_radius, plan=plan,
+                         path=mission_file)
+        report = validate(mission, bathy, prof, source=str(mission_file), field=field, **ends)
     else:
         if bathy_path is None:
             raise InputError(f"{mission_file}: validating a mission file needs the bathymetry of "
@@ -98,7 +95,10 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
                 click.echo(f"checked against the geofence of {mission_file}: "
                            f"{'an operating area' if field.area is not None else 'no area'}, "
                            f"{len(field.zones)} no-go zone(s) (--area/--avoid replace it)")
-        report = validate_file(mission_file, bathy, prof, fmt=fmt, mission=mission, field=field)
+        ends = dive_ends(bathy, prof, launch, recover, recover_radius, mission=mission,
+                         path=mission_file)
+        report = validate_file(mission_file, bathy, prof, fmt=fmt, mission=mission, field=field,
+                               **ends)
     click.echo(report.to_text())
     if json_path:
         with atomic_write(json_path, overwrite) as fh:
@@ -116,3 +116,4 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
                      overwrite=overwrite, profile_png=profile_path)
         click.echo(f"pre-dive report written to {report_path}")
     sys.exit(0 if report.passed else 1)
+

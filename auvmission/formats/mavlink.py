@@ -22,6 +22,11 @@ Items (``../shared/FORMATS.md``), all built from pymavlink's enums:
 - surfacing (the end, or any surface waypoint): ``MAV_CMD_NAV_LAND``. No z = 0 waypoint, no
   command ArduSub rejects (RTL, CONDITION_*), no ``_INT`` frames.
 - coordinates with 9 decimals, other numbers with 6.
+- a ``.plan`` carries the dive's ends where QGroundControl keeps them: the launch is
+  ``plannedHomePosition`` (the start), the recovery point its one rally point
+  (``rallyPoints.points``, [lat, lon, 0]), read back by :func:`plan_recovery_point` for the
+  validator. The recovery radius has no place in the file. A ``.waypoints`` holds the launch
+  as its home and no recovery point.
 
 Readers accept QGroundControl, MAVProxy and pymavlink files (6 decimals, ``#`` comment lines
 that pymavlink writes; QGroundControl's frame 2 on DO_ commands). The home is the start; ``NAV_LOITER_*`` are read as waypoints (their hold
@@ -39,6 +44,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 from pymavlink import mavutil
 
@@ -173,17 +179,45 @@ def waypoints_text(home, items, home_frame=FRAME_GLOBAL) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_plan(mission: Mission, vehicle=None, field=None) -> str:
+def write_plan(mission: Mission, vehicle=None, field=None, recover=None) -> str:
     """QGroundControl .plan JSON of ``mission``; with ``field`` (a
     :class:`~auvmission.field.FieldGeometry`) its geofence holds the operating area and the
-    no-go zones (:func:`~auvmission.field.qgc_geofence`)."""
+    no-go zones (:func:`~auvmission.field.qgc_geofence`); with ``recover`` (lat, lon in
+    degrees) its one rally point is the recovery point (:func:`plan_recovery_point`)."""
     home, items = mission_items(mission, vehicle)
-    return plan_text(home, items, vehicle, fence=qgc_geofence(field))
+    rally = None if recover is None else [[round(float(recover[0]), 9),
+                                           round(float(recover[1]), 9), 0.0]]
+    return plan_text(home, items, vehicle, fence=qgc_geofence(field), rally=rally)
 
 
-def plan_text(home, items, vehicle=None, fence=None) -> str:
+def plan_recovery_point(path):
+    """``(lat, lon, n)``: the recovery point a QGroundControl ``.plan`` carries as its one rally
+    point (``rallyPoints.points``, [lat, lon, alt] each), and how many rally points it has;
+    ``(None, None, n)`` unless it has exactly one (with several, which is the recovery is not
+    written down anywhere, and none is guessed). MissionFormatError names a malformed point."""
+    source = str(path)
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8-sig"))
+    except (OSError, ValueError):
+        return None, None, 0  # the mission reader reports an unreadable file
+    rally = doc.get("rallyPoints") if isinstance(doc, dict) else None
+    points = rally.get("points") if isinstance(rally, dict) else None
+    if not isinstance(points, list) or len(points) != 1:
+        return None, None, len(points) if isinstance(points, list) else 0
+    p = points[0]
+    if not (isinstance(p, list) and len(p) >= 2
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in p)):
+        raise fail(source, "rallyPoints.points[0]", f"{str(p)[:40]!r} is not [lat, lon, alt]",
+                   "fix or remove the rally point in QGroundControl")
+    lat, lon = float(p[0]), float(p[1])
+    check_lat_lon(lat, lon, source, "rallyPoints.points[0]")
+    return lat, lon, 1
+
+
+def plan_text(home, items, vehicle=None, fence=None, rally=None) -> str:
     """QGroundControl .plan JSON of ``home`` and ``items``, as :func:`waypoints_text`; ``fence``
-    the ``geoFence`` object (default: an empty one)."""
+    the ``geoFence`` object (default: an empty one), ``rally`` the rally points ([lat, lon,
+    alt] each; default: none)."""
     speeds = [p[1] for f, c, p in items if c == CMD_SPEED]
     cruise = float(getattr(vehicle, "cruise_speed_m_s", 0.0) or (speeds[0] if speeds else 1.0))
     out_items = []
@@ -205,7 +239,7 @@ def plan_text(home, items, vehicle=None, fence=None) -> str:
             "vehicleType": int(VEHICLE_SUBMARINE),
             "version": 2,
         },
-        "rallyPoints": {"points": [], "version": 2},
+        "rallyPoints": {"points": list(rally or []), "version": 2},
         "version": 1,
     }
     return json.dumps(doc, indent=4) + "\n"
@@ -389,6 +423,10 @@ def read_plan(text: str, source: str = "mission.plan") -> Mission:
         raise fail(source, "", "not a JSON object", "expected a QGroundControl .plan")
     if doc.get("fileType") != "Plan":
         raise fail(source, "fileType", f"{doc.get('fileType')!r} is not 'Plan'", "expected a QGroundControl .plan")
+    if "geoFence" in doc and not isinstance(doc["geoFence"], dict):
+        # said as the zone reader (auvmission.field) says it, which reads the fence's contents
+        raise fail(source, "geoFence", f"{json.dumps(doc['geoFence'])[:30]} is not an object",
+                   'QGroundControl writes {"circles": [], "polygons": [], "version": 2}')
     for k in ("version", "groundStation", "mission", "geoFence", "rallyPoints"):
         _key(doc, k, (int, str, dict, dict, dict)[("version", "groundStation", "mission", "geoFence",
                                                   "rallyPoints").index(k)], source, "plan")
@@ -435,4 +473,4 @@ def read_plan(text: str, source: str = "mission.plan") -> Mission:
 MAVLINK = Format("mavlink", (".waypoints",), "MAVLink mission items, QGC WPL 110 text (ArduSub)",
                  write_waypoints, read_waypoints)
 QGC_PLAN = Format("qgc-plan", (".plan",), "QGroundControl .plan JSON (ArduSub)", write_plan, read_plan,
-                  options=("field",))
+                  options=("field", "recover"))
