@@ -9,15 +9,21 @@ import click
 from .common import (
     PlannerCommand,
     area_option,
+    budget_option,
     campaign_field_options,
     check_planner,
     crs_option,
     echo_warnings,
+    force_option,
+    format_option,
     handle_errors,
+    launch_candidates_option,
+    output_option,
     overwrite_option,
     planning_options,
     values_option,
     vehicle_option,
+    vertical_mode_option,
 )
 
 
@@ -25,13 +31,9 @@ from .common import (
 @click.argument("bathy", type=click.Path(dir_okay=False))
 @vehicle_option()
 @click.option("--dives", type=int, default=2, show_default=True, help="Dives to plan.")
-@click.option("--budget", type=float, required=True,
-              help="Distance budget of each dive in metres (no dive is longer).")
+@budget_option("campaign")
 @campaign_field_options
-@click.option("--launch-candidates", "candidates", default=None, type=click.Path(dir_okay=False),
-              help="Points where the boat can deploy: a CSV with lat,lon columns or a GeoJSON "
-              "of Points. Each dive is planned from every one and starts from the one whose "
-              "dive gives the lowest campaign objective (M_K over all dives so far).")
+@launch_candidates_option("campaign")
 @click.option("--prior", "prior", multiple=True, type=click.Path(dir_okay=False),
               metavar="TRACK",
               help="A track flown before, whose features count as collected: a plan "
@@ -46,24 +48,18 @@ from .common import (
 @click.option("--uncertainty-weight", type=float, default=None, metavar="W",
               help="Weight of the habitat model's uncertainty (with --labels; 0 turns it off). "
               "Default: 2.")
-@planning_options
-@click.option("--format", "fmt", default=None,
-              help="Mission format of the dive files. Default: the vehicle's default format.")
-@click.option("--vertical-mode", type=click.Choice(["altitude", "depth"]), default=None,
-              help="As for `export`: hold the survey altitude where the vehicle and the format "
-              "support it, else fly computed depths.")
-@click.option("--force", is_flag=True,
-              help="Write the dive files even if a dive fails validation.")
-@click.option("-o", "--output", required=True, type=click.Path(file_okay=False),
-              help="Folder to write into (created if missing): diveN.geojson, the diveN "
-              "mission files, campaign.png, campaign.md and campaign.json.")
+@planning_options(command="campaign")
+@format_option("campaign")
+@vertical_mode_option("campaign")
+@force_option("campaign")
+@output_option("campaign")
 @area_option
 @values_option
 @crs_option
 @overwrite_option
 @handle_errors
 def campaign(bathy, vehicle, dives, budget, launch, recover, recover_radius, avoid, avoid_buffer,
-             candidates, prior, labels, uncertainty_weight, planner, features, iterations,
+             launch_candidates, prior, labels, uncertainty_weight, planner, features, iterations,
              time_limit, restarts, expansion, seed, params, fmt, vertical_mode, force, output,
              area, values, raster_crs, overwrite):
     """Plan --dives dives over BATHY, one after the other: dive k treats the features sampled
@@ -83,7 +79,7 @@ def campaign(bathy, vehicle, dives, budget, launch, recover, recover_radius, avo
     check_planner(planner)
     if uncertainty_weight is not None and labels is None:
         raise InputError("--uncertainty-weight applies with --labels; give the labels CSV")
-    if launch and candidates:
+    if launch and launch_candidates:
         raise InputError("give --launch or --launch-candidates, not both")
     if dives < 1:
         raise InputError(f"--dives {dives}: give at least one dive")
@@ -102,10 +98,10 @@ def campaign(bathy, vehicle, dives, budget, launch, recover, recover_radius, avo
     b = base.bathymetry
     launches = [parse_point(q, b, "--launch") for q in launch] or None
     cand = None
-    if candidates:
+    if launch_candidates:
         from ..campaign import read_points
 
-        cand = read_points(candidates, b)
+        cand = read_points(launch_candidates, b)
     rec = None
     if recover is not None:
         rec = "launch" if recover.strip().lower() == "launch" else parse_point(recover, b,

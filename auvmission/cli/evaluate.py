@@ -10,11 +10,21 @@ import click
 from .common import (
     PlannerCommand,
     area_option,
+    budget_option,
     crs_option,
     echo_warnings,
+    features_option,
     field_options,
+    habitat_option,
     handle_errors,
+    iterations_option,
+    launch_candidates_option,
+    output_option,
     overwrite_option,
+    param_option,
+    restarts_option,
+    seed_option,
+    time_limit_option,
     values_option,
     vehicle_option,
 )
@@ -55,8 +65,7 @@ def _numbers(text, flag, kind=float, example="1000,2500,5000,10000"):
 @click.command("evaluate", cls=PlannerCommand)
 @click.argument("bathy", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @vehicle_option()
-@click.option("--budget", type=float, default=None,
-              help="Distance budget of every path in metres (required unless --budgets).")
+@budget_option("evaluate")
 @click.option("--budgets", default=None, metavar="B1,B2,...",
               help="Budget study instead: evaluate at each budget (m), e.g. 1000,2500,5000,10000, "
               "and plot M_K and M_C against the budget.")
@@ -64,17 +73,11 @@ def _numbers(text, flag, kind=float, example="1000,2500,5000,10000"):
               help="Planners to compare, comma separated.")
 @click.option("--runs", type=int, default=10, show_default=True,
               help="Runs per planner, each with its own seed.")
-@click.option("--features", default="geometric", show_default=True,
-              help="'geometric', 'encoded' or a feature raster from `auvmission features`.")
-@click.option("--habitat", default=None, type=click.Path(dir_okay=False),
-              help="Habitat label GeoTIFF: adds M_H (habitat classes visited) to the table.")
-@click.option("--iterations", type=int, default=None,
-              help="Iterations per start. Default: each planner's own (10000; templates 1000 "
-              "candidates) unless --time-limit is given.")
-@click.option("--time-limit", type=float, default=None,
-              help="Seconds of planning per run, shared by its restarts.")
-@click.option("--restarts", type=int, default=3, show_default=True,
-              help="Starts per run; the best by M_K is kept (the paper uses 3).")
+@features_option("evaluate")
+@habitat_option("evaluate")
+@iterations_option("evaluate")
+@time_limit_option("evaluate")
+@restarts_option("evaluate")
 @click.option("--transects", type=int, default=100, show_default=True,
               help="Random straight transects of the budget's length averaged into L_B.")
 @click.option("--jobs", "--workers", "jobs", type=int, default=None,
@@ -87,12 +90,9 @@ def _numbers(text, flag, kind=float, example="1000,2500,5000,10000"):
 @click.option("--resume", is_flag=True, default=False,
               help="Finish an interrupted evaluation into the same -o folder: the tasks recorded "
               "in its tasks.json are not run again (failed ones are).")
-@click.option("--seed", type=int, default=0, show_default=True,
-              help="Seed of the feature space and of every run.")
-@click.option("--param", "params", multiple=True, metavar="PLANNER.KEY=VALUE",
-              help="Planner parameter, repeatable (e.g. --param rrt.k_nearest=30).")
-@click.option("-o", "--output", required=True, type=click.Path(file_okay=False),
-              help="Folder for results.json, results.md and the figures (created if missing).")
+@seed_option("evaluate")
+@param_option("evaluate")
+@output_option("evaluate")
 @click.option("--eval-centres", type=int, default=10, show_default=True,
               help="K, the k-means centres of the held-out M_K.")
 @click.option("--eval-fits", type=int, default=5, show_default=True,
@@ -105,10 +105,7 @@ def _numbers(text, flag, kind=float, example="1000,2500,5000,10000"):
               "best two launch points (of --launch-candidates, default the flyable points "
               "nearest the centres of the raster's four quadrants), by held-out M_K and M_C "
               "over --runs seeds; writes campaign.json and campaign.md.")
-@click.option("--launch-candidates", "launch_candidates", default=None,
-              type=click.Path(dir_okay=False),
-              help="With --campaign: the launch points to choose from (a CSV with lat,lon "
-              "columns or a GeoJSON of Points).")
+@launch_candidates_option("evaluate")
 @field_options
 @area_option
 @values_option

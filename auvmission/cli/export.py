@@ -9,42 +9,41 @@ import click
 from .common import (
     PlannerCommand,
     area_option,
+    budget_option,
     check_planner,
     crs_option,
     echo_warnings,
     field_options,
+    force_option,
+    format_option,
     handle_errors,
+    output_option,
     overwrite_option,
     planning_options,
     values_option,
     vehicle_option,
+    vertical_mode_option,
 )
 
 
 @click.command("export", cls=PlannerCommand)
 @click.argument("source", type=click.Path(dir_okay=False))
 @vehicle_option(required=True)
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
-              help="Mission file to write (e.g. dive.xml, dive.waypoints, dive.plan, dive.csv).")
-@click.option("--format", "fmt", default=None,
-              help="cola2, cola2-v1, mavlink, qgc-plan, csv, geojson or kml. Default: from the "
-              "output's extension, else the vehicle's default format.")
+@output_option("export")
+@format_option("export")
 @click.option("--bathy", "bathy_path", default=None, type=click.Path(dir_okay=False),
               help="Bathymetry raster for a plan (.geojson). Default: the raster the plan was "
               "made on, found from the plan and checked by its SHA-256.")
-@click.option("--vertical-mode", type=click.Choice(["altitude", "depth"]), default=None,
-              help="Hold the survey altitude (only where the vehicle software supports it) or "
-              "fly computed depths. Default: altitude when the vehicle and the format support "
-              "it, else depth.")
+@vertical_mode_option("export")
 @click.option("--crs", "csv_crs", default=None,
               help="CSV only: latlon (default), utm, or EPSG:n for the coordinate columns.")
-@click.option("--force", is_flag=True, help="Write the mission even if validation fails.")
+@force_option("export")
 @click.option("--report", "report_path", default=None, type=click.Path(dir_okay=False),
               help="Also write the pre-dive report of the written file: one self-contained HTML "
               "file (verdict, map, dive profile, findings, vehicle limits, SHA-256 of the file and "
               "the bathymetry) that opens offline and prints.")
-@click.option("--budget", type=float, default=None, help="One-step export: distance budget (m).")
-@planning_options(scope="one-step")
+@budget_option("export")
+@planning_options(command="export")
 @click.option("--plan-out", default=None, type=click.Path(dir_okay=False),
               help="One-step export: also save the plan (GeoJSON) here.")
 @field_options

@@ -7,11 +7,14 @@ import click
 from .common import (
     PlannerCommand,
     area_option,
+    budget_option,
     check_planner,
     crs_option,
     echo_warnings,
     field_options,
+    habitat_option,
     handle_errors,
+    output_option,
     overwrite_option,
     planning_options,
     values_option,
@@ -35,18 +38,15 @@ def _pair(text, what):
 @click.command("plan", cls=PlannerCommand)
 @click.argument("bathy", type=click.Path(dir_okay=False))
 @vehicle_option()
-@click.option("--budget", type=float, required=True,
-              help="Distance budget of the survey in metres (the plan is never longer).")
+@budget_option("plan")
 @click.option("--start", default=None, metavar="E,N",
               help="The launch in the raster's CRS (metres): another spelling of --launch.")
 @click.option("--start-latlon", default=None, metavar="LAT,LON",
               help="The launch in WGS 84 degrees: another spelling of --launch.")
 @field_options
-@planning_options(scope="plan")
-@click.option("--habitat", default=None, type=click.Path(dir_okay=False),
-              help="Habitat label GeoTIFF: adds M_H (habitat classes visited) to the summary.")
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
-              help="Plan file to write (.geojson).")
+@planning_options(command="plan")
+@habitat_option("plan")
+@output_option("plan")
 @area_option
 @values_option
 @crs_option
@@ -104,10 +104,11 @@ def plan(bathy, vehicle, budget, planner, features, start, start_latlon, launch,
     if m.get("m_h") is not None:
         rows.append(("M_H", f"{m['m_h']:.2f}  (habitat classes visited)"))
     if imaging is not None:
-        from ..payload import describe as describe_imaging
+        from ..payload import camera_words
 
-        rows.append(("images", describe_imaging(imaging)
-                     + f" at {problem.vehicle.survey_altitude_m:g} m altitude"))
+        rows.append(("images", f"{imaging['images']} over {imaging['imaged_length_m']:.0f} m "
+                     f"imaged, {imaging['imaged_area_m2']:.0f} m2 of seafloor ("
+                     f"{camera_words(imaging)} at {problem.vehicle.survey_altitude_m:g} m)"))
     rows += [
         ("waypoints", str(len(result.path))),
         ("time", f"{result.timing.get('wall_s', 0.0):.1f} s"),

@@ -14,6 +14,22 @@ are (``solve(ptc)`` returning a ``PlannerStatus``, parameters declared with a ty
 * **State** of one run lives in a per-run object inside ``_plan``, never on the planner.
 * **Rejections** are counted by the problem's :class:`~auvmission.constraints.Constraints`; the
   base class reports those counted during the run (``PlanResult.rejections``).
+* **Checks** (:class:`Checks`): what the shared tests in ``tests/planners/`` run the planner with
+  and hold it to, declared by the planner, so the tests keep no table of planners.
+
+**A planner is one file.** A module (or a subpackage, e.g. ``mcts/``) directly under
+``auvmission/planners/`` whose ``Planner`` subclass carries ``@register`` is found by the
+registry with no list to edit: when a planner is first asked for (:func:`get_planner`,
+:func:`planner_names`, ...) :func:`discover` imports every module and subpackage of the package
+(names starting with ``_`` excepted); the helper modules (``toolkit``, ``start``, ``completion``)
+register nothing and so add no planner. Third-party packages add planners through the entry-point
+group ``auvmission.planners`` (:data:`ENTRY_POINT_GROUP`), e.g. in their ``pyproject.toml``::
+
+    [project.entry-points."auvmission.planners"]
+    spiral = "auvmission_spiral.planner:SpiralPlanner"   # or just the module, if it @registers
+
+Nothing is imported before a planner is asked for, so the commands that plan nothing (``--help``,
+``info``, ``export`` of a saved plan) never load the planners or the compiled kernels they use.
 """
 
 from __future__ import annotations
@@ -21,7 +37,10 @@ from __future__ import annotations
 import enum
 import importlib
 import math
+import pkgutil
+import sys
 import time
+import warnings
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -130,6 +149,35 @@ class Param:
         return value
 
 
+@dataclass(frozen=True)
+class Checks:
+    """What the shared planner tests (``tests/planners/``: the conformance suite, the checked
+    legs, the field planning) run a planner with and hold it to. Each planner declares its own
+    (:attr:`Planner.checks`), so a new planner brings its settings with it and no test keeps a
+    table of planners.
+
+    ``iterations``: iterations per start that keep the quick checks quick (budget, constraints,
+    determinism, every leg checked); ``field_iterations`` the same for the launch, recovery and
+    no-go-zone checks (None: ``iterations``). ``beats_transects_on``: the metric on which the
+    planner beats random straight transects of the budget's length on the Duxbury crop, run with
+    ``quality_iterations`` -- ``"m_k"`` (lower; the reward-driven planners) or ``"m_c"``
+    (higher; cluster coverage), None for a baseline that claims neither.
+    ``habitat_iterations``: iterations per start (3 restarts) with which the planner visits every
+    habitat class of the synthetic site at an adequate budget; None where it does not claim to.
+    """
+
+    iterations: int = 50
+    field_iterations: int | None = None
+    beats_transects_on: str | None = "m_k"
+    quality_iterations: int = 200
+    habitat_iterations: int | None = None
+
+    def __post_init__(self):
+        if self.beats_transects_on not in (None, "m_k", "m_c"):
+            raise ValueError(f"beats_transects_on {self.beats_transects_on!r}: 'm_k', 'm_c' "
+                             "or None")
+
+
 def _fmt(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
@@ -139,33 +187,78 @@ def _fmt(v) -> str:
 
 
 def register(cls):
-    """Class decorator: make a planner available by its ``name``."""
+    """Class decorator: make a planner available by its ``name``. Two different classes may not
+    claim one name (the same class registered again, e.g. its module reloaded, replaces itself)."""
+    old = PLANNERS.get(cls.name)
+    if old is not None and (old.__module__, old.__qualname__) != (cls.__module__,
+                                                                   cls.__qualname__):
+        raise ValueError(f"planner name {cls.name!r} is taken by {old.__module__}."
+                         f"{old.__qualname__}; give {cls.__module__}.{cls.__qualname__} "
+                         "another name")
     PLANNERS[cls.name] = cls
     return cls
 
 
-def _load_builtin():
-    # Importing the modules registers their planners.
-    for mod in ("transects", "rrt", "mcts", "templates", "cluster_tsp"):
-        importlib.import_module(f"{__package__}.{mod}")
+#: The entry-point group in which other distributions declare planners: the value is a module
+#: whose import registers them (``@register``) or a ``module:Class`` (registered on load).
+ENTRY_POINT_GROUP = "auvmission.planners"
+
+#: What :func:`discover` has done: the package folders it scanned, the modules it imported and
+#: whether it read the entry points.
+_found = {"path": None, "modules": set(), "entry_points": False}
+
+
+def discover(refresh: bool = False) -> None:
+    """Import every planner so that its ``@register`` runs: each module and subpackage directly
+    under the folders of ``auvmission.planners.__path__`` (private ``_names`` excepted), once,
+    and the entry points of :data:`ENTRY_POINT_GROUP`, once (again with ``refresh``).
+
+    The package is rescanned whenever its ``__path__`` changed, so a folder added to it is
+    searched too. A planner module that fails to import raises (it is a bug in the package); an
+    entry point that fails to load is skipped with a warning naming it (a broken plug-in does not
+    take the built-in planners down)."""
+    pkg = sys.modules[__package__]
+    path = tuple(pkg.__path__)
+    if refresh or path != _found["path"]:
+        for info in pkgutil.iter_modules(path, prefix=f"{__package__}."):
+            name = info.name
+            if name.rpartition(".")[2].startswith("_") or name in _found["modules"]:
+                continue
+            importlib.import_module(name)
+            _found["modules"].add(name)
+        _found["path"] = path
+    if refresh or not _found["entry_points"]:
+        _found["entry_points"] = True
+        from importlib import metadata  # stdlib; read only when a planner is asked for
+
+        for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
+            try:
+                obj = ep.load()
+                if isinstance(obj, type) and issubclass(obj, Planner) and \
+                        PLANNERS.get(obj.name) is not obj:
+                    register(obj)
+            except Exception as exc:  # noqa: BLE001 - a plug-in's failure, whatever it is
+                warnings.warn(f"planner entry point {ep.name} = {ep.value} "
+                              f"({ENTRY_POINT_GROUP}) was not loaded: {exc}", RuntimeWarning,
+                              stacklevel=2)
 
 
 def get_planner(name: str, **params) -> "Planner":
-    _load_builtin()
+    discover()
     if name not in PLANNERS:
         raise InputError(f"unknown planner {name!r}; choose one of {', '.join(sorted(PLANNERS))}")
     return PLANNERS[name](**params)
 
 
 def planner_names() -> list:
-    _load_builtin()
+    discover()
     return sorted(PLANNERS)
 
 
 def default_iterations(name: str) -> int:
     """The iterations per start a planner runs when neither iterations nor a time limit is
     given (each planner declares its own: the paper's 10 000, 1000 candidate templates)."""
-    _load_builtin()
+    discover()
     if name not in PLANNERS:
         raise InputError(f"unknown planner {name!r}; choose one of {', '.join(sorted(PLANNERS))}")
     return int(PLANNERS[name].default_iterations)
@@ -173,7 +266,7 @@ def default_iterations(name: str) -> int:
 
 def describe_parameters(name: str | None = None) -> str:
     """Every planner's (or one planner's) declared parameters, one per line, for ``--help``."""
-    _load_builtin()
+    discover()
     lines = []
     for n in ([name] if name else sorted(PLANNERS)):
         cls = PLANNERS[n]
@@ -261,6 +354,8 @@ class Planner:
     parameters: dict = {}
     #: iterations per start when the caller gives neither iterations nor a time limit
     default_iterations: int = 10_000
+    #: what the shared planner tests run it with and hold it to (see :class:`Checks`)
+    checks: Checks = Checks()
 
     def __init__(self, **params):
         unknown = set(params) - set(self.parameters)
@@ -282,7 +377,11 @@ class Planner:
                 finish_at_recovery(problem, result)
         result.rejections = rejections
         result.timing.setdefault("wall_s", stop.elapsed_s)
-        if len(result.path) < 2:
+        path = np.asarray(result.path, dtype=float).reshape(-1, 2)
+        # a path that goes nowhere (a start, or a start and a recovery point at the launch)
+        # is no survey: the same answer as no path at all
+        flown = float(np.hypot(*np.diff(path, axis=0).T).sum()) if len(path) >= 2 else 0.0
+        if len(path) < 2 or flown < 1e-6:
             raise PlanningError(
                 f"{self.name}: found no feasible plan "
                 f"(rejections: {fmt_counts(result.rejections)}); try another start, a longer "
@@ -306,7 +405,12 @@ def finish_at_recovery(problem, result) -> None:
     :data:`MAX_BACK_OFF_LEGS`). PlanningError when no way back fits the budget."""
     path = np.asarray(result.path, dtype=float)
     kinds = list(result.leg_kinds or ["survey"] * (len(path) - 1))
-    goal, radius = problem.recover, float(problem.recover_radius_m)
+    goal = problem.recover
+    # the validator's own allowance (its recovery_position rule), for a dive as long as the
+    # budget: the drift radius never grows past that
+    radius = problem.constraints.drift.recovery_allowed_m(
+        float(problem.recover_radius_m), float(problem.budget_m),
+        float(problem.vehicle.waypoint_tolerance_m))
     if np.hypot(*(path[-1] - goal)) <= radius + 1e-9:
         result.leg_kinds = kinds
         return

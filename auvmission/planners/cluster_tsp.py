@@ -79,8 +79,9 @@ import math
 import numpy as np
 from scipy import ndimage
 
+from ..errors import PlanningError
 from ..legs import angle_diff, split_pieces
-from .base import Param, Planner, PlanResult, Status, register
+from .base import Checks, Param, Planner, PlanResult, Status, register
 from .start import choose_start
 from ..turns import pieces_valid, turn_needed, turn_towards
 
@@ -99,6 +100,8 @@ class ClusterTSPPlanner(Planner):
     """Set-TSP over representative points of the feature-space clusters' spatial regions."""
 
     name = "tsp"
+    # judged on cluster coverage (M_C), its goal, not on the reward
+    checks = Checks(iterations=50, field_iterations=40, beats_transects_on="m_c")
     parameters = {
         "n_clusters": Param(None, "mixture clusters; default the feature space's own (10 by "
                                   "default)", int, low=2, optional=True),
@@ -227,9 +230,20 @@ class _TSPRun:
                     leg_of_wp = leg_of_wp[:cut]
                     turns = [t for t in turns if t["leg"] < len(route) - 1]
                     break
-                # Drop the node each failing route leg flies to and solve again.
+                # Drop the node each failing route leg flies to and solve again; the recovery
+                # point is never dropped (the route must end there, and OR-Tools has no
+                # disjunction for an end depot): the node the leg comes from is.
                 for leg in sorted({int(leg_of_wp[i]) for i, _ in fails}):
-                    self.banned.add(int(route[leg + 1]))
+                    node = int(route[leg + 1])
+                    if self.end_node is not None and node == self.end_node:
+                        node = int(route[leg])
+                        if node == 0:
+                            why = next(r for i, r in fails if int(leg_of_wp[i]) == leg)
+                            raise PlanningError(
+                                f"tsp: the leg from the launch to the recovery point fails the "
+                                f"vehicle's checks ({why}) and no other route reaches it; move "
+                                "the recovery point or the launch")
+                    self.banned.add(node)
                 self.repairs += 1
                 continue
             a_idx, b_idx = np.asarray(route[:-1], dtype=int), np.asarray(route[1:], dtype=int)
@@ -553,6 +567,16 @@ def _solve(length_m, nodes_cl, banned, budget_dm, time_limit_s, solution_limit, 
     from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 
     n = length_m.shape[0]  # depot + candidate nodes
+    # What goes into OR-Tools is checked first: a bad index there is a CHECK failure that
+    # aborts the process (SIGABRT), which nothing in Python can catch.
+    if end_node is not None and not 0 < int(end_node) < n:
+        raise PlanningError(f"tsp: the recovery node {end_node} is not one of the {n - 1} nodes")
+    if end_node is not None and int(end_node) in banned:
+        raise PlanningError("tsp: the recovery point was dropped from the route; no route ends "
+                            "there (move the recovery point)")
+    if len(nodes_cl) != n - 1 or any(not 0 < int(b) < n for b in banned):
+        raise PlanningError(f"tsp: {len(nodes_cl)} node clusters or a dropped node outside the "
+                            f"{n - 1} nodes")
     size = n if end_node is not None else n + 1
     end = end_node if end_node is not None else n
     big = budget_dm + 1  # infeasible within the distance dimension
@@ -570,16 +594,31 @@ def _solve(length_m, nodes_cl, banned, budget_dm, time_limit_s, solution_limit, 
 
     manager = pywrapcp.RoutingIndexManager(size, 1, [0], [end])
     routing = pywrapcp.RoutingModel(manager)
+
+    def index(node):
+        """The routing index of a node that may be skipped (never the start or the end)."""
+        i = int(manager.NodeToIndex(int(node)))
+        if node in (0, end) or i < 0:
+            raise PlanningError(f"tsp: node {node} (the start or the end of the route) cannot be "
+                                "optional")
+        return i
+
     transit = routing.RegisterTransitMatrix(cost.tolist())  # indexed by node, no Python callback
     routing.SetArcCostEvaluatorOfAllVehicles(transit)
     routing.AddDimension(transit, 0, budget_dm, True, "distance")
     penalty = 2 * budget_dm + 1  # skipping a cluster costs more than any route within budget
     for k in np.unique(nodes_cl[nodes_cl >= 0]):
         members = [int(i) + 1 for i in np.flatnonzero(nodes_cl == k) if int(i) + 1 not in banned]
+        if end_node is not None and int(end_node) in members:
+            # the route ends there: that cluster is always visited, its other nodes are optional
+            for m in members:
+                if m != int(end_node):
+                    routing.AddDisjunction([index(m)], 0, 1)
+            continue
         if members:
-            routing.AddDisjunction([manager.NodeToIndex(m) for m in members], penalty, 1)
+            routing.AddDisjunction([index(m) for m in members], penalty, 1)
     for b in banned:  # a banned node may still be skipped without a penalty
-        routing.AddDisjunction([manager.NodeToIndex(b)], 0, 1)
+        routing.AddDisjunction([index(b)], 0, 1)
 
     n_sol = [0]
     objs = []

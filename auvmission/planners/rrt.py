@@ -57,7 +57,7 @@ import math
 import numpy as np
 
 from ..reward import farthest_first
-from .base import Param, Planner, PlanResult, Status, register
+from .base import Checks, Param, Planner, PlanResult, Status, register
 from .completion import complete_path, completion_constraints
 from .start import choose_start, step_length_m
 from .toolkit import (
@@ -163,6 +163,7 @@ class InfoRRT(Planner):
     """Informative RRT (RIG-tree style) over the feature space; see the module docstring."""
 
     name = "rrt"
+    checks = Checks(iterations=300, quality_iterations=1500, habitat_iterations=300)
     parameters = {
         "aim_probability": Param(0.8, "probability of aiming at the most informative sampled "
                                       "location", float, low=0.0, high=1.0),

@@ -63,7 +63,7 @@ import numpy as np
 
 from ..errors import InputError, PlanningError
 from ..legs import n_pieces, sample_legs
-from .base import Param, Planner, PlanResult, Status, register
+from .base import Checks, Param, Planner, PlanResult, Status, register
 from .start import step_length_m
 from .toolkit import objective_terms
 
@@ -249,6 +249,7 @@ def _sample_points(corner_list, spacing):
 class TemplatePlacement(Planner):
     name = "templates"
     default_iterations = 1000  # candidate placements, as the paper's 1000 candidate surveys
+    checks = Checks(iterations=80, field_iterations=150, quality_iterations=400)
     parameters = {
         "n_candidates": Param(1000, "random template placements scored (an iteration limit caps "
                                     "them)", int, low=1),

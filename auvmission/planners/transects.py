@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import InputError, PlanningError
 from ..legs import n_pieces, n_steps
-from .base import Param, Planner, PlanResult, Status, fmt_counts, register
+from .base import Checks, Param, Planner, PlanResult, Status, fmt_counts, register
 from .start import step_length_m
 
 #: Lines drawn and checked together.
@@ -146,6 +146,7 @@ class RandomTransect(Planner):
     recovery point, as long as the way back still fits, the way back after it."""
 
     name = "transect"
+    checks = Checks(iterations=1, beats_transects_on=None)  # it is the transects
     parameters = {
         "max_tries": Param(MAX_TRIES, "random lines tried before reporting failure", int, low=1),
     }

@@ -88,3 +88,47 @@ def test_a_parameter_out_of_its_range_names_the_declaration(site_files, tmp_path
                 "-o", tmp_path / "p.geojson"])
     assert res.exit_code == 2
     assert "rrt: k_nearest = 0: it takes a whole number in [1, inf), default 50" in res.output
+
+
+def test_help_names_every_registered_planner():
+    from auvmission.planners import planner_names
+
+    res = CliRunner().invoke(cli, ["plan", "--help"])
+    assert res.exit_code == 0
+    line = " ".join(res.output.split("--planner TEXT", 1)[1].split("--features")[0].split())
+    assert line.startswith("rrt, ")  # the default first
+    for name in planner_names():
+        assert name in line, line
+
+
+PLANNING_COMMANDS = ("plan", "export", "campaign", "evaluate")
+
+
+def test_shared_options_are_declared_once_in_common():
+    """An option two of the planning commands take (the same flag for the same parameter) is
+    declared in cli/common.py, not in the commands' own files; each command keeps its own
+    requiredness and defaults. (export's --crs, the CRS of a CSV's columns, is another option
+    than the raster's --crs of the others, which export spells --bathy-crs.)"""
+    import importlib
+    import re
+    from pathlib import Path
+
+    commands = {n: getattr(importlib.import_module(f"auvmission.cli.{n}"), n)
+                for n in PLANNING_COMMANDS}
+    options = {n: {(o, p.name) for p in c.params for o in p.opts if o.startswith("-")}
+               for n, c in commands.items()}
+    cli_dir = Path(importlib.import_module("auvmission.cli").__file__).parent
+    for n in PLANNING_COMMANDS:
+        own = set(re.findall(r'click\.option\(\s*"(-[^"]+)"', (cli_dir / f"{n}.py").read_text()))
+        others = set().union(*(f for m, f in options.items() if m != n))
+        shared = sorted(o for o, name in options[n] & others if o in own)
+        assert not shared, f"{n}.py declares {shared}: declare them in common.py"
+    budget = {n: next(p for p in c.params if p.name == "budget") for n, c in commands.items()}
+    assert {n: b.required for n, b in budget.items()} == {
+        "plan": True, "export": False, "campaign": True, "evaluate": False}
+    for n, c in commands.items():
+        opts = {p.name: p for p in c.params}
+        assert opts["restarts"].default == 3 and opts["seed"].default == 0
+        assert opts["output"].required
+        if n != "evaluate":
+            assert opts["planner"].default == "rrt"

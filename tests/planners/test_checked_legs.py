@@ -12,8 +12,6 @@ from auvmission.planners import Termination, get_planner, planner_names
 from auvmission.planners.rrt import InfoRRT
 from auvmission.synthetic import make_site
 
-ITER = {"rrt": 300, "mcts": 40, "templates": 80, "transect": 1, "tsp": 50}
-
 
 def unchecked_legs(passed, path):
     """Indices of the legs of ``path`` that no passing check in ``passed`` covers (same ends,
@@ -47,8 +45,10 @@ def problems(crop_path):
 @pytest.mark.parametrize("name", planner_names())
 def test_every_returned_leg_was_checked(problems, name, site, seed):
     problem = problems[site]
+    planner = get_planner(name)
     with problem.constraints.recording() as passed:
-        res = get_planner(name).plan(problem, Termination(max_iterations=ITER[name]), seed=seed)
+        res = planner.plan(problem, Termination(max_iterations=planner.checks.iterations),
+                           seed=seed)
     assert len(res.path) >= 2
     assert unchecked_legs(passed, res.path) == []
 

@@ -21,15 +21,18 @@ from auvmission.vehicle import load_vehicle
 
 NAMES = planner_names()
 SEEDS = [0, 1, 2, 3]
-#: Small iteration counts keep the whole suite fast; the quality checks use more.
-ITER = {"rrt": 300, "mcts": 40, "templates": 80, "transect": 1, "tsp": 50}
-QUALITY_ITER = {"rrt": 1500, "mcts": 300, "templates": 400, "tsp": 200}
 REASONS = ("outside_area", "no_bathymetry", "too_shallow", "too_deep", "leg_too_long", "turn",
            "rise", "descent")
 
 
+def checks(name):
+    """What the planner declares the shared tests run it with (its small iteration counts keep
+    the suite fast; the quality checks use more)."""
+    return get_planner(name).checks
+
+
 def _stop(name, iterations=None):
-    return Termination(max_iterations=iterations or ITER.get(name, 50), time_limit_s=20.0)
+    return Termination(max_iterations=iterations or checks(name).iterations, time_limit_s=20.0)
 
 
 def tight_vehicle():
@@ -110,21 +113,23 @@ def crop_transect_mk(crop_transect_metrics):
     return float(np.mean([m["m_k"] for m in crop_transect_metrics]))
 
 
-#: The paper's reward-driven ("informative") planners, judged on M_K.
-INFORMATIVE = [n for n in ("rrt", "mcts", "templates") if n in NAMES]
+#: The reward-driven ("informative") planners, judged on M_K (the paper's).
+INFORMATIVE = [n for n in NAMES if checks(n).beats_transects_on == "m_k"]
+#: The planners that target cluster coverage (Cluster-TSP), judged on M_C, not the reward.
+COVERAGE = [n for n in NAMES if checks(n).beats_transects_on == "m_c"]
 
 
 @pytest.mark.parametrize("name", INFORMATIVE)
 def test_informative_planners_beat_random_transects(name, crop, crop_transect_mk):
-    res = get_planner(name).plan(crop, _stop(name, QUALITY_ITER.get(name, 200)), seed=0)
+    res = get_planner(name).plan(crop, _stop(name, checks(name).quality_iterations), seed=0)
     assert res.metrics["m_k"] < crop_transect_mk
 
 
-@pytest.mark.skipif("tsp" not in NAMES, reason="no tsp planner in this build")
-def test_cluster_tsp_beats_random_transects_on_cluster_coverage(crop, crop_transect_metrics):
-    # Cluster-TSP targets cluster coverage (M_C), not the reward: judge it on M_C
+@pytest.mark.parametrize("name", COVERAGE)
+def test_coverage_planners_beat_random_transects_on_cluster_coverage(name, crop,
+                                                                      crop_transect_metrics):
     transect_mc = float(np.mean([m["m_c"] for m in crop_transect_metrics]))
-    res = get_planner("tsp").plan(crop, _stop("tsp", QUALITY_ITER["tsp"]), seed=0)
+    res = get_planner(name).plan(crop, _stop(name, checks(name).quality_iterations), seed=0)
     _check_plan(crop, res)
     assert res.metrics["m_c"] > transect_mc
 
@@ -134,8 +139,9 @@ def test_cluster_tsp_beats_random_transects_on_cluster_coverage(crop, crop_trans
 #: crossing the site from the channel (west) to the slope (east) and from the reef (north) to the
 #: rubble (south), about 1 km of straight legs; the rest of the budget explores within classes.
 HABITAT_BUDGET_M = 2000.0
-#: Iterations per restart: a fraction of the defaults, with the paper's three restarts.
-HABITAT_ITER = {"rrt": 300, "mcts": 150}
+#: The planners that claim to visit every class there (their ``checks.habitat_iterations``
+#: per restart, a fraction of the defaults, with the paper's three restarts).
+HABITAT = [n for n in NAMES if checks(n).habitat_iterations is not None]
 
 
 @pytest.fixture(scope="module")
@@ -144,11 +150,11 @@ def habitat_problem(site):
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
-@pytest.mark.parametrize("name", [n for n in ("rrt", "mcts") if n in NAMES])
+@pytest.mark.parametrize("name", HABITAT)
 def test_visits_every_habitat_class(name, seed, habitat_problem):
     # the planners never see the habitat labels: they explore the geometric feature space
-    res = plan_multistart(get_planner(name), habitat_problem, _stop(name, HABITAT_ITER[name]),
-                          seed=seed, restarts=3)
+    res = plan_multistart(get_planner(name), habitat_problem,
+                          _stop(name, checks(name).habitat_iterations), seed=seed, restarts=3)
     assert res.metrics["m_h"] == 1.0
     assert res.length_m <= HABITAT_BUDGET_M + 1e-6
 

@@ -23,8 +23,13 @@ from auvmission.validate import validate
 from auvmission.vehicle import load_vehicle
 
 BUDGET_M = 900.0
-ITER = {"rrt": 300, "mcts": 40, "templates": 150, "transect": 1, "tsp": 40}
 SEEDS = [0, 1, 2]
+
+
+def iterations(name):
+    """The iterations per start the planner declares for these checks."""
+    c = get_planner(name).checks
+    return c.iterations if c.field_iterations is None else c.field_iterations
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +61,7 @@ def problem(site, launch, zone):
 @pytest.mark.parametrize("seed", SEEDS)
 @pytest.mark.parametrize("name", planner_names())
 def test_launch_recovery_and_zone_hold(problem, zone, launch, name, seed):
-    res = get_planner(name).plan(problem, Termination(max_iterations=ITER[name],
+    res = get_planner(name).plan(problem, Termination(max_iterations=iterations(name),
                                                       time_limit_s=30), seed=seed)
     path = res.path
     np.testing.assert_allclose(path[0], launch)
@@ -88,7 +93,7 @@ def test_launch_without_recovery_fits_the_budget(crop_path, name, seed):
     launch = f"{(b.left + b.right) / 2 - 200:.1f},{(b.bottom + b.top) / 2 + 150:.1f}"
     budget = 600.0
     problem = build_problem(crop_path, "sparus2", budget, launch=launch)
-    res = get_planner(name).plan(problem, Termination(max_iterations=ITER[name],
+    res = get_planner(name).plan(problem, Termination(max_iterations=iterations(name),
                                                       time_limit_s=30), seed=seed)
     np.testing.assert_allclose(res.path[0], problem.start)
     assert res.length_m <= budget + 1e-6

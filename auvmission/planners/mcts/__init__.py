@@ -92,7 +92,7 @@ from __future__ import annotations
 
 import math
 
-from ..base import Param, Planner, PlanResult, register
+from ..base import Checks, Param, Planner, PlanResult, register
 from .rollouts import ALT_OFFSETS_DEG, CHAIN_HORIZON, sequential_rewards
 from .search import MAX_EXPAND_FAILURES, MCTSRun
 from .tree import SearchTree
@@ -106,6 +106,7 @@ class InfoMCTS(Planner):
     """Informative MCTS over the feature space; see the module docstring."""
 
     name = "mcts"
+    checks = Checks(iterations=40, quality_iterations=300, habitat_iterations=150)
     parameters = {
         "c_uct": Param(math.sqrt(2.0), "UCT exploration constant C on values normalised to "
                                        "[0, 1]", float, low=0.0),
