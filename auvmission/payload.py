@@ -268,16 +268,24 @@ _HOW = {
 }
 
 
-def describe(summary: dict) -> str:
-    """One line for the CLI summaries."""
+def camera_words(summary: dict) -> str:
+    """How often and by what the images are taken: "one every 1.00 m, by the autopilot's camera
+    library"."""
     control = summary.get("camera_control", "actions")
     if control == "none":
-        return "no images: the profile's camera is not triggered (camera_control none)"
+        return "the profile's camera is not triggered: camera_control none"
     d = summary["trigger_spacing_m"]
     every = (f"one every {d:.2f} m" if d is not None and math.isfinite(d) else
              "distance triggering off: one image at each start")
     how = _HOW.get(control)
+    return every + (f", {how}" if how else "")
+
+
+def describe(summary: dict) -> str:
+    """One line for the CLI summaries."""
+    if summary.get("camera_control", "actions") == "none":
+        return f"no images ({camera_words(summary)})"
     return (f"{summary['images']} images over {summary['imaged_length_m']:.0f} m, "
             f"{summary['imaged_area_m2']:.0f} m2 of seafloor (footprint "
-            f"{summary['footprint_along_m']:.2f} x {summary['footprint_across_m']:.2f} m, {every}"
-            + (f", {how})" if how else ")"))
+            f"{summary['footprint_along_m']:.2f} x {summary['footprint_across_m']:.2f} m, "
+            f"{camera_words(summary)})")
