@@ -213,14 +213,14 @@ def demo_dive(tmp_path_factory):
 
 
 def test_demo_bluerov2_dive_duration_within_the_flown_window(demo_dive):
-    """ArduSub 4.1.2 in software-in-the-loop flew this dive in 44.3 min; the estimate must not be
-    lower, and at most 10 % higher (44.3 - 48.7 min)."""
+    """ArduSub 4.1.2 in software-in-the-loop flew this dive in 43.75 min (AUTO to surfaced); the
+    estimate must not be lower, and at most 10 % higher (43.75 - 48.1 min)."""
     import json
 
     _, text, report = demo_dive
     t = json.loads(report.read_text())["totals"]
     minutes = t["duration_s"] / 60.0
-    assert 44.3 <= minutes <= 44.3 * 1.10, minutes
+    assert 43.75 <= minutes <= 43.75 * 1.10, minutes
     # the summary and the JSON report give the same numbers
     assert f"duration {minutes:.1f} min" in text
     assert f"margin {t['margin_wh']:.0f} Wh" in text and t["margin_wh"] > 0
