@@ -282,15 +282,28 @@ def plan_bathymetry(plan: SurveyPlan, plan_path, bathy_path=None, values: str = 
     return Bathymetry.open(path, values=values, crs=crs)
 
 
-def _find_recorded(plan: SurveyPlan, plan_path) -> Path:
+def _recorded_candidates(plan: SurveyPlan, plan_path) -> list:
+    """Where the plan's raster may be, in the order looked at: relative to the plan, then
+    the absolute path recorded."""
     candidates = []
     if plan.bathymetry_relative and plan_path is not None:
         candidates.append(Path(plan_path).resolve().parent / plan.bathymetry_relative)
     if plan.bathymetry_path:
         candidates.append(Path(plan.bathymetry_path))
-    for c in candidates:
-        if c.is_file():
-            return c
+    return candidates
+
+
+def recorded_bathymetry(plan: SurveyPlan, plan_path) -> Path | None:
+    """The raster file :func:`plan_bathymetry` reads for ``plan`` without ``--bathy`` (its hash
+    not checked), or None where the plan records none that exists."""
+    return next((c for c in _recorded_candidates(plan, plan_path) if c.is_file()), None)
+
+
+def _find_recorded(plan: SurveyPlan, plan_path) -> Path:
+    candidates = _recorded_candidates(plan, plan_path)
+    found = recorded_bathymetry(plan, plan_path)
+    if found is not None:
+        return found
     if not candidates:
         raise InputError(
             f"{plan_path}: the plan does not record its bathymetry (made elsewhere or by an "

@@ -11,6 +11,7 @@ from .common import (
     area_option,
     budget_option,
     campaign_field_options,
+    check_outputs,
     check_planner,
     crs_option,
     echo_warnings,
@@ -89,7 +90,10 @@ def campaign(bathy, vehicle, dives, budget, launch, recover, recover_radius, avo
     from ..vehicle import load_vehicle
 
     prof = load_vehicle(vehicle)
-    folder, paths = _outputs(output, dives, prof, fmt, overwrite)
+    inputs = {"BATHY": bathy, "--prior": prior, "--labels": labels,
+              "--launch-candidates": launch_candidates, "--avoid": avoid, "--area": area,
+              "--features": features, "--vehicle": vehicle}
+    folder, paths = _outputs(output, dives, prof, fmt, overwrite, inputs)
     base = build_problem(bathy, prof, budget, features=features, area=area, values=values,
                          crs=raster_crs, expansion_m=expansion, seed=seed,
                          avoid=list(avoid) or None, avoid_buffer_m=avoid_buffer,
@@ -140,8 +144,10 @@ def campaign(bathy, vehicle, dives, budget, launch, recover, recover_radius, avo
     click.echo(f"  written to {folder}")
 
 
-def _outputs(output, dives, prof, fmt, overwrite):
-    """The output folder and every file the campaign writes, all checked before any work."""
+def _outputs(output, dives, prof, fmt, overwrite, inputs):
+    """The output folder and every file the campaign writes, all checked before any work:
+    none may be one of the ``inputs`` (a --prior dive of an earlier campaign in the same folder
+    would be replaced by the new dive of that number)."""
     from pathlib import Path
 
     from .. import formats
@@ -162,9 +168,11 @@ def _outputs(output, dives, prof, fmt, overwrite):
                        for k in range(1, dives + 1)],
              "map": folder / "campaign.png", "md": folder / "campaign.md",
              "json": folder / "campaign.json", "format": name}
+    files = [q for pair in paths["dives"] for q in pair] + [paths["map"], paths["md"],
+                                                            paths["json"]]
+    check_outputs(inputs, {"-o": files})
     if folder.is_dir():
-        for p in [q for pair in paths["dives"] for q in pair] + [paths["map"], paths["md"],
-                                                                 paths["json"]]:
+        for p in files:
             check_output(p, overwrite)
     return folder, paths
 

@@ -2,33 +2,247 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
+import os
+import signal
 import sys
+import threading
+import traceback
 
 import click
 
 from ..errors import AuvMissionError
 
+# Exit codes beyond the errors' own (auvmission.errors: 2 input, 3 validation gate, 4 vehicle
+# refused, 5 link). 1 is `validate`'s verdict "the mission fails", so nothing else may exit 1:
+# a crash must never read as a verdict.
+#: An unexpected exception, a fault of auvmission: sysexits.h's EX_SOFTWARE ("an internal
+#: software error has been detected").
+EXIT_SOFTWARE = 70
+#: The system could not read or write a file (permissions, a full disk): sysexits.h's EX_IOERR.
+EXIT_IOERR = 74
+#: Ctrl-C and SIGTERM: 128 + the signal's number, what a shell reports for a process the signal
+#: ended, so that scripts and service managers read them as they read any other program's.
+EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
+#: Standard output closed by its reader (``auvmission validate ... | head``): 128 + SIGPIPE.
+EXIT_BROKEN_PIPE = 141
+#: ``AUVMISSION_DEBUG=1`` does what ``auvmission --debug`` does.
+DEBUG_ENV = "AUVMISSION_DEBUG"
+#: Where the group's ``--debug`` is kept for the commands (``ctx.meta`` is shared by the chain).
+DEBUG_KEY = "auvmission.debug"
+#: The longest exception message the one line quotes.
+MESSAGE_CHARS = 300
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (``kill``, a service manager stopping us), raised where the program is.
+
+    A KeyboardInterrupt so that every cleanup Ctrl-C runs (``finally`` blocks removing temporary
+    files, ``except KeyboardInterrupt`` blocks saying what an interrupted upload or evaluation
+    left) runs for it too; only the words and the exit code differ."""
+
+    exit_code = EXIT_TERMINATED
+
+
+def interruption(exc: BaseException) -> tuple[str, int]:
+    """``(what happened, exit code)`` of a KeyboardInterrupt: Ctrl-C or :class:`Terminated`."""
+    if isinstance(exc, Terminated):
+        return "terminated (SIGTERM)", EXIT_TERMINATED
+    return "interrupted", EXIT_INTERRUPTED
+
+
+def env_debug() -> bool:
+    """Whether ``AUVMISSION_DEBUG`` asks for tracebacks (1, true, yes or on)."""
+    return os.environ.get(DEBUG_ENV, "").strip().lower() in ("1", "true", "yes", "on")
+
+
+def debug_enabled() -> bool:
+    """``--debug`` of the running ``auvmission`` group, else ``AUVMISSION_DEBUG``."""
+    ctx = click.get_current_context(silent=True)
+    if ctx is not None and DEBUG_KEY in ctx.meta:
+        return bool(ctx.meta[DEBUG_KEY])
+    return env_debug()
+
+
+def _exception_words(exc: BaseException) -> str:
+    """``module.Type: message`` on one line, the message shortened."""
+    kind = type(exc)
+    name = kind.__qualname__ if kind.__module__ == "builtins" else \
+        f"{kind.__module__}.{kind.__qualname__}"
+    try:
+        text = " ".join(str(exc).split())
+    except Exception:  # noqa: BLE001 - an exception whose message itself fails
+        text = ""
+    if len(text) > MESSAGE_CHARS:
+        text = text[:MESSAGE_CHARS - 3] + "..."
+    return f"{name}: {text}" if text else name
+
+
+def report_unexpected(exc: BaseException, debug: bool, command: str | None = None):
+    """The last resort for an exception no one expected: one line on stderr saying what failed,
+    that it is a fault of auvmission and how to report it, and exit :data:`EXIT_SOFTWARE`
+    (never 1, `validate`'s "the mission fails"). ``debug``: the traceback first."""
+    if debug:
+        traceback.print_exception(type(exc), exc, exc.__traceback__, file=sys.stderr)
+    where = f" in `{command}`" if command else ""
+    click.echo(f"error: unexpected {_exception_words(exc)}{where}: a fault of auvmission, not "
+               "of the input; report it with the command line and this message"
+               + ("" if debug else " (--debug shows the traceback)"), err=True)
+    sys.exit(EXIT_SOFTWARE)
+
+
+def _unexpected(exc: BaseException):
+    """:func:`report_unexpected` for the command now running."""
+    ctx = click.get_current_context(silent=True)
+    # "auvmission vehicles show", whatever name the program was started by
+    words = ctx.command_path.split()[1:] if ctx is not None else []
+    report_unexpected(exc, debug_enabled(), " ".join(["auvmission", *words]) if words else None)
+
+
+def _broken_pipe():
+    """The reader of our standard output went away (``| head``): stop quietly, as other
+    command-line programs do, with what a shell reports for a process SIGPIPE ended."""
+    with contextlib.suppress(OSError):
+        # Python flushes stdout again at exit, which would fail on the closed pipe and print
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    sys.exit(EXIT_BROKEN_PIPE)
+
+
+@contextlib.contextmanager
+def sigterm_interrupts():
+    """While the block runs, SIGTERM raises :class:`Terminated` in the main thread (Python's
+    default is to die at once, running no cleanup). Only in the main thread, where Python
+    delivers signals; the handler before it is put back after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    owner = os.getpid()
+
+    def on_sigterm(signum, frame):
+        if os.getpid() != owner:
+            # a forked worker (the evaluation's process pool) inherits the handler: it must die
+            # as asked, not raise into the task it runs and carry on
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+            os.kill(os.getpid(), signal.SIGTERM)
+            return
+        raise Terminated()
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    try:
+        yield
+    finally:
+        # None: a handler set outside Python, which cannot be put back; the default then
+        signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
+
 
 def handle_errors(func):
-    """Turn library errors into one clear line and the error's exit code; never a traceback."""
+    """Every ending of a command is one line and a documented exit code, never a traceback:
+    a library error its own code; Ctrl-C 130; SIGTERM 143; out of memory 2; a file the system
+    cannot read or write 74; anything else, a fault of auvmission, 70 (with ``--debug``, the
+    traceback before the line). Click's own exits and usage errors pass through."""
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
         try:
-            return func(*args, **kwargs)
+            with sigterm_interrupts():
+                return func(*args, **kwargs)
         except AuvMissionError as exc:
             click.echo(f"error: {exc}", err=True)
             sys.exit(exc.exit_code)
-        except KeyboardInterrupt:
-            click.echo("interrupted; nothing was written", err=True)
-            sys.exit(130)
+        except KeyboardInterrupt as exc:
+            what, code = interruption(exc)
+            # every output is written to a temporary file renamed into place when whole
+            click.echo(f"{what}; no file was left half-written", err=True)
+            sys.exit(code)
         except MemoryError:
-            click.echo("error: out of memory; crop the raster with --area or use a coarser grid", err=True)
+            click.echo("error: out of memory; crop the raster with --area or use a coarser grid",
+                       err=True)
             sys.exit(2)
+        except (click.exceptions.ClickException, click.exceptions.Abort,
+                click.exceptions.Exit):
+            raise  # click's usage errors and exits, which click reports itself
+        except BrokenPipeError:
+            _broken_pipe()
+        except OSError as exc:
+            if exc.filename is None:
+                _unexpected(exc)
+            # a named file the system refused (permissions, a full disk, a folder gone): the
+            # system's words, not a fault of auvmission
+            if debug_enabled():
+                traceback.print_exception(type(exc), exc, exc.__traceback__, file=sys.stderr)
+            where = exc.filename if exc.filename2 is None else f"{exc.filename} -> {exc.filename2}"
+            click.echo(f"error: {where}: {exc.strerror or exc}; check the path, its permissions "
+                       "and the free disk space", err=True)
+            sys.exit(EXIT_IOERR)
+        except Exception as exc:
+            _unexpected(exc)
 
+    wrapper.handles_errors = True  # tests check that every command has it
     return wrapper
+
+
+def _file_paths(mapping: dict):
+    """``(option, path)`` for each path given in ``mapping`` (a path, several, or None)."""
+    for label, value in mapping.items():
+        values = [value] if value is None or isinstance(value, (str, os.PathLike)) else value
+        for v in values:
+            if v is not None and os.fspath(v) != "":
+                yield label, os.path.expanduser(os.fspath(v))
+
+
+def _same_file(a: str, b: str) -> bool:
+    """Whether the paths ``a`` and ``b`` are (or, written, would be) one file: the same inode
+    when both exist (another spelling, a symbolic or hard link), else the same resolved path."""
+    with contextlib.suppress(OSError):
+        if os.path.exists(a) and os.path.exists(b):
+            return os.path.samefile(a, b)
+    return os.path.normcase(os.path.realpath(a)) == os.path.normcase(os.path.realpath(b))
+
+
+def check_outputs(inputs: dict, outputs: dict) -> None:
+    """Refuse, before any work, an output that is one of the inputs or another output (exit 2,
+    one line naming both options): ``--overwrite`` replaces an earlier result, never the file a
+    command reads, nor one of its own outputs with another.
+
+    ``inputs`` and ``outputs`` map the option as the user wrote it (``"--bathy"``, ``"-o"``,
+    ``"MISSION_FILE"``) to a path, a list of paths (a repeatable option; a folder's files) or
+    None. An input that does not exist is left out: there is nothing to destroy, the command
+    says it is missing, and some inputs are a file or something else (``--area`` a box,
+    ``--vehicle`` a shipped name, ``--features geometric``)."""
+    from ..errors import InputError
+
+    ins = [(label, p) for label, p in _file_paths(inputs) if os.path.exists(p)]
+    outs = list(_file_paths(outputs))
+    for o_label, o in outs:
+        for i_label, i in ins:
+            if _same_file(o, i):
+                raise InputError(f"{o_label} {o} is the same file as {i_label} {i}: writing it "
+                                 f"would destroy that input; give {o_label} another path")
+    for k, (a_label, a) in enumerate(outs):
+        for b_label, b in outs[k + 1:]:
+            if _same_file(a, b):
+                raise InputError(f"{a_label} {a} and {b_label} {b} are the same file: give each "
+                                 "output its own path")
+
+
+def plan_raster(source, bathy_path=None) -> dict:
+    """The implicit input of a command given a plan and no ``--bathy``: the raster the plan
+    records (``{}`` for anything else, or when it is not found: the command says so)."""
+    if bathy_path is not None:
+        return {}
+    from ..plan import SurveyPlan, is_survey_plan, recorded_bathymetry
+
+    try:
+        if not is_survey_plan(source):
+            return {}
+        found = recorded_bathymetry(SurveyPlan.load(source), source)
+    except AuvMissionError:
+        return {}  # an unreadable plan: the command's own reading of it says what is wrong
+    return {"the plan's raster": found} if found is not None else {}
 
 
 class PlannerCommand(click.Command):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .common import handle_errors, overwrite_option
+from .common import check_outputs, handle_errors, overwrite_option
 from .upload import _bar, baud_option, connect_option, timeout_option
 
 
@@ -28,8 +28,11 @@ def download(url, output, vehicle, timeout, baud, overwrite):
     from ..io import check_output
     from ..link.items import write_items
     from ..link.protocol import Link
+    from ..link.urls import check_url
     from ..vehicle import load_vehicle
 
+    check_url(url, baud)
+    check_outputs({"--vehicle": vehicle}, {"-o": output})
     if Path(output).suffix.lower() not in (".waypoints", ".plan"):
         raise InputError(f"{output}: save the vehicle's mission as .waypoints or .plan")
     check_output(output, overwrite)

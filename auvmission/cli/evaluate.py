@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 
 import click
 
@@ -11,12 +12,14 @@ from .common import (
     PlannerCommand,
     area_option,
     budget_option,
+    check_outputs,
     crs_option,
     echo_warnings,
     features_option,
     field_options,
     habitat_option,
     handle_errors,
+    interruption,
     iterations_option,
     launch_candidates_option,
     output_option,
@@ -130,6 +133,7 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
     the same command with --resume runs only the rest."""
     from ..errors import AuvMissionError, InputError
     from ..evaluate import (
+        FIGURES,
         JOURNAL,
         Journal,
         ProblemSpec,
@@ -141,7 +145,15 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
         with_budget,
     )
     from ..evaluate import evaluate as run_evaluation
+    from ..evaluate.campaign import OUTPUTS as CAMPAIGN_OUTPUTS
     from ..heldout import HeldOutFits
+
+    # every name an evaluation may write into the folder, whichever kind it is
+    writes = ("results.json", "results.md", *FIGURES, JOURNAL, "sweep.json", "sweep.md",
+              "budget_sweep.png", *CAMPAIGN_OUTPUTS)
+    check_outputs({"BATHY": bathy, "--habitat": habitat, "--features": features,
+                   "--launch-candidates": launch_candidates, "--avoid": avoid, "--area": area,
+                   "--vehicle": vehicle}, {"-o": [Path(output) / n for n in writes]})
 
     names = [p.strip() for p in planners.split(",") if p.strip()]
     if not names:
@@ -204,13 +216,14 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
                 result = budget_sweep(problems[0], names, budgets=blist, journal=journal, **kw)
             else:
                 result = run_evaluation(problems[0], names, journal=journal, **kw)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM
         if not journal_path.exists():
             raise
+        what, code = interruption(exc)
         n = len(json.loads(journal_path.read_text()).get("tasks") or {})
-        click.echo(f"interrupted: {n} finished task(s) kept in {journal_path}; run the same "
+        click.echo(f"{what}: {n} finished task(s) kept in {journal_path}; run the same "
                    "command with --resume to finish", err=True)
-        sys.exit(130)
+        sys.exit(code)
     if journal.resumed:
         click.echo(f"{journal.resumed} task(s) taken from {journal_path}", err=True)
     written = result.save(output, overwrite=replace) if several else \

@@ -10,6 +10,7 @@ from .common import (
     PlannerCommand,
     area_option,
     budget_option,
+    check_outputs,
     check_planner,
     crs_option,
     echo_warnings,
@@ -19,6 +20,7 @@ from .common import (
     handle_errors,
     output_option,
     overwrite_option,
+    plan_raster,
     planning_options,
     values_option,
     vehicle_option,
@@ -73,6 +75,13 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
     from ..resolution import check_resolution
     from ..vehicle import load_vehicle
 
+    one_step = not is_plan_file(source)
+    # --plan-out is written by a one-step export only
+    check_outputs({"SOURCE": source, "--bathy": bathy_path, **plan_raster(source, bathy_path),
+                   "--features": features if one_step else None, "--area": area,
+                   "--avoid": avoid, "--vehicle": vehicle},
+                  {"-o": output, "--plan-out": plan_out if one_step else None,
+                   "--report": report_path})
     prof = load_vehicle(vehicle)
     check_output(output, overwrite)
     for extra in (plan_out, report_path):
@@ -80,7 +89,7 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
             check_output(extra, overwrite)
     opts = {"crs": csv_crs} if csv_crs else {}
     field = None
-    if is_plan_file(source):
+    if not one_step:
         for flag, given in (("--launch", launch), ("--recover", recover),
                             ("--recover-radius", recover_radius)):
             if given is not None:

@@ -8,6 +8,7 @@ import click
 
 from .common import (
     area_option,
+    check_outputs,
     crs_option,
     handle_errors,
     overwrite_option,
@@ -78,6 +79,8 @@ def features(bathy, output, area, values, raster_crs, kind, tile, compress, mode
     from ..errors import InputError
     from ..io import check_output
 
+    check_outputs({"BATHY": bathy, "--model": model_path, "--area": area},
+                  {"-o": output, "--model-out": model_out})
     check_output(output, overwrite)
     t0 = time.perf_counter()
     if kind == "geometric":

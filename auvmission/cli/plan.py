@@ -8,6 +8,7 @@ from .common import (
     PlannerCommand,
     area_option,
     budget_option,
+    check_outputs,
     check_planner,
     crs_option,
     echo_warnings,
@@ -64,6 +65,8 @@ def plan(bathy, vehicle, budget, planner, features, start, start_latlon, launch,
     from ..io import check_output
     from ..pipeline import build_problem, parse_params, run_planner
 
+    check_outputs({"BATHY": bathy, "--habitat": habitat, "--features": features, "--area": area,
+                   "--avoid": avoid, "--vehicle": vehicle}, {"-o": output})
     check_output(output, overwrite)
     kw = parse_params(params)
     check_planner(planner)

@@ -9,10 +9,12 @@ import numpy as np
 
 from ..plan import SurveyPlan, is_survey_plan, plan_bathymetry
 from .common import (
+    check_outputs,
     crs_option,
     echo_warnings,
     handle_errors,
     overwrite_option,
+    plan_raster,
     values_option,
 )
 
@@ -106,6 +108,9 @@ def plot(plan_or_mission, bathy_path, output, kind, background, vehicle, fmt, fe
     from ..geo import from_lonlat
     from ..io import check_output
 
+    check_outputs({"PLAN_OR_MISSION": plan_or_mission, "--bathy": bathy_path,
+                   **(plan_raster(plan_or_mission, bathy_path) if fmt is None else {}),
+                   "--features": features, "--vehicle": vehicle}, {"-o": output})
     check_output(output, overwrite)
     if Path(output).suffix.lower() != ".png":
         raise InputError(f"{output}: figures are PNG; give a .png output")

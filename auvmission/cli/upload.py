@@ -12,15 +12,17 @@ from .common import (
     crs_option,
     dive_ends,
     handle_errors,
+    interruption,
     values_option,
     vehicle_option,
 )
 
 connect_option = click.option(
     "--connect", "url", required=True, metavar="URL",
-    help="The vehicle's MAVLink link as pymavlink takes it: udpin:0.0.0.0:14550 (a BlueROV2 "
-    "through its companion computer), udp:HOST:PORT, tcp:HOST:PORT, or a serial device "
-    "(/dev/ttyACM0, with --baud).")
+    help="The vehicle's MAVLink link as pymavlink takes it: udpin:HOST:PORT to listen "
+    "(udpin:0.0.0.0:14550: a BlueROV2 through its companion computer), udpout:HOST:PORT, "
+    "udp:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, or a serial device (/dev/ttyACM0, COM3; "
+    "with --baud).")
 timeout_option = click.option(
     "--timeout", type=float, default=10.0, show_default=True,
     help="Seconds to wait for the autopilot's heartbeat (on TCP, for the port to accept the "
@@ -78,9 +80,11 @@ def upload(mission_file, url, bathy_path, vehicle, force, launch, recover, recov
     from ..field import field_geometry
     from ..link.compare import ARDUSUB_CHANGES
     from ..link.items import read_items
+    from ..link.urls import check_url
     from ..validate import bathymetry_for_mission, validate_file
     from ..vehicle import load_vehicle
 
+    check_url(url, baud)  # a URL that cannot be a link is refused before the validation
     prof = load_vehicle(vehicle)
     mission = formats.read(mission_file)
     if mission.source_format not in formats.MAVLINK_FORMATS:
@@ -106,11 +110,12 @@ def upload(mission_file, url, bathy_path, vehicle, force, launch, recover, recov
         click.echo(f"uploading {mission_file} {forced}")
     try:
         held, ardusub = _upload(items, url, timeout, baud, mission_file, forced)
-    except KeyboardInterrupt:
-        # not "nothing was written": the vehicle may hold part of the mission
-        click.echo("interrupted during the upload; what the vehicle now holds is unknown (part "
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM
+        what, code = interruption(exc)
+        # not "no file was left half-written": the vehicle may hold part of the mission
+        click.echo(f"{what} during the upload; what the vehicle now holds is unknown (part "
                    "of the mission may be on it): upload again before the dive", err=True)
-        sys.exit(130)
+        sys.exit(code)
     except AuvMissionError as exc:
         if not forced:
             raise

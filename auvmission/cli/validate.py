@@ -8,10 +8,12 @@ import click
 
 from .common import (
     check_field_options,
+    check_outputs,
     crs_option,
     dive_ends,
     handle_errors,
     overwrite_option,
+    plan_raster,
     values_option,
     vehicle_option,
 )
@@ -63,6 +65,11 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
     from ..validate import bathymetry_for_mission, validate, validate_file
     from ..vehicle import load_vehicle
 
+    plan_file = fmt is None and is_survey_plan(mission_file)
+    check_outputs({"MISSION_FILE": mission_file, "--bathy": bathy_path,
+                   **(plan_raster(mission_file, bathy_path) if plan_file else {}),
+                   "--area": area, "--avoid": avoid, "--vehicle": vehicle},
+                  {"--json": json_path, "--profile": profile_path, "--report": report_path})
     for out in (json_path, profile_path, report_path):
         if out:
             check_output(out, overwrite)
@@ -74,7 +81,7 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
         buffer_m = default_buffer if avoid_buffer is None else avoid_buffer
         return field_geometry(crs, area=area, avoid=list(avoid) or None, buffer_m=buffer_m)
 
-    if fmt is None and is_survey_plan(mission_file):
+    if plan_file:
         plan = SurveyPlan.load(mission_file)
         bathy = plan_bathymetry(plan, mission_file, bathy_path, values=values, crs=raster_crs)
         field = given_field(bathy.crs, prof.zone_buffer_m) or plan.field_geometry()

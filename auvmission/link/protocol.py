@@ -30,6 +30,7 @@ from pymavlink import mavutil
 
 from ..errors import InputError, LinkError, VehicleRefused
 from .items import Item, item_from_message
+from .urls import FORMS, check_url
 
 ML = mavutil.mavlink
 GCS_SYSTEM = 255
@@ -61,6 +62,9 @@ class Link:
         self.target_system = self.target_component = None
         self.autopilot = self.vehicle_type = None
         self._stage = "while waiting for its heartbeat"
+        # checked before pymavlink sees it: pymavlink opens what it does not recognise as a
+        # serial port, or as a log file to replay
+        self.kind, self._open_url = check_url(url, baud)
         end = time.monotonic() + heartbeat_timeout_s
         self.conn = self._open(baud, heartbeat_timeout_s, end)
         self._guard()
@@ -72,7 +76,7 @@ class Link:
 
     def _open(self, baud, timeout_s, end):
         """The pymavlink connection; a TCP port that refuses is tried again until ``end``."""
-        url = self.url
+        url = self._open_url
         stream = url.startswith(_STREAM)
         # one attempt per call: between its own attempts pymavlink prints "... sleeping"
         extra = {"retries": 0} if stream else {}
@@ -82,6 +86,11 @@ class Link:
                                                   source_component=GCS_COMPONENT,
                                                   autoreconnect=False, **extra)
             except OSError as exc:
+                if self.kind == "serial":  # pyserial's SerialException is an OSError
+                    raise LinkError(f"--connect {self.url}: cannot open the serial device "
+                                    f"({exc}): check that no other program (QGroundControl, "
+                                    "MAVProxy) holds it and that you may use it (on Linux, the "
+                                    "dialout group)") from None
                 if not stream or isinstance(exc, socket.gaierror):
                     raise self._cannot_open(exc) from None
                 if isinstance(exc, ConnectionRefusedError) and time.monotonic() < end:
@@ -94,8 +103,7 @@ class Link:
                 raise self._cannot_open(exc) from None
 
     def _cannot_open(self, exc):
-        return InputError(f"--connect {self.url}: cannot open the link ({exc}); give a pymavlink "
-                          "URL such as udpin:0.0.0.0:14550, tcp:HOST:PORT or /dev/ttyACM0")
+        return InputError(f"--connect {self.url}: cannot open the link ({exc}); give {FORMS}")
 
     def _lost(self, why) -> LinkError:
         """The one error of a lost link, whatever the transport."""
