@@ -26,6 +26,7 @@ import numpy as np
 from affine import Affine
 
 from .errors import BathymetryError, InputError
+from .bounds import check_raster_window
 from .geo import (
     crs_to_string,
     from_lonlat,
@@ -87,8 +88,12 @@ class Bathymetry:
                    values=values, values_reason="given")
 
     @classmethod
-    def open(cls, path, values: str = "auto", crs=None, area=None, band: int = 1) -> "Bathymetry":
-        """Read ``path`` (any GDAL raster) as bathymetry. See the module docstring."""
+    def open(cls, path, values: str = "auto", crs=None, area=None, band: int = 1,
+             max_cells: int | None = None) -> "Bathymetry":
+        """Read ``path`` (any GDAL raster) as bathymetry. See the module docstring.
+
+        ``max_cells``: refuse (before reading it) a raster, or an area-of-interest window, of
+        more cells (:func:`auvmission.bounds.check_raster_window`); None: any size."""
         import rasterio
         from rasterio.errors import RasterioIOError
         from rasterio.windows import Window, from_bounds
@@ -145,9 +150,12 @@ class Bathymetry:
                 bx0, by0, bx1, by1 = aoi["bounds"]
                 rb = src.bounds
                 if bx1 <= rb.left or bx0 >= rb.right or by1 <= rb.bottom or by0 >= rb.top:
+                    fix = ("are lat and lon swapped? with them exchanged it lies on the raster"
+                           if _swapped_overlaps(aoi.get("lonlat"), src_crs, tuple(rb))
+                           else "check its coordinates and CRS")
                     raise InputError(
                         f"{p}: the area of interest ({_fmt_bounds(aoi['bounds'])}) does not overlap "
-                        f"the raster ({_fmt_bounds(tuple(rb))}); check its coordinates and CRS"
+                        f"the raster ({_fmt_bounds(tuple(rb))}); {fix}"
                     )
                 w = from_bounds(bx0, by0, bx1, by1, transform=t)
                 w = w.round_offsets(op="floor").round_lengths(op="ceil")
@@ -159,6 +167,13 @@ class Bathymetry:
                     r0, r1 = sorted((int(w.row_off), int(w.row_off + w.height)))
                     row0, row1 = max(r0, 0), min(r1 + 1, src.height)
                 window = Window(col0, row0, col1 - col0, row1 - row0)
+            if max_cells is not None:
+                # checked on the window's size, before a cell of it is read
+                if window is None:
+                    check_raster_window(p, src.width, src.height, max_cells=max_cells)
+                else:
+                    check_raster_window(p, int(window.width), int(window.height),
+                                        "the --area window", max_cells=max_cells)
             arr = src.read(band, window=window, masked=False).astype(np.float64)
             nodata = src.nodatavals[band - 1]
             wt = src.window_transform(window) if window is not None else t
@@ -722,7 +737,24 @@ def _polygon_area(geom, src_crs, keep_polygon):
         raise InputError("the area polygon cannot be projected into the raster's CRS")
     bounds = (float(pts[:, 0].min()), float(pts[:, 1].min()),
               float(pts[:, 0].max()), float(pts[:, 1].max()))
-    return {"bounds": bounds, "geometry_lonlat": geom if keep_polygon else None}
+    polys = geom["coordinates"] if geom["type"] == "MultiPolygon" else [geom["coordinates"]]
+    lonlat = np.vstack([np.asarray(ring, dtype=float)[:, :2] for poly in polys for ring in poly])
+    return {"bounds": bounds, "geometry_lonlat": geom if keep_polygon else None,
+            "lonlat": lonlat}
+
+
+def _swapped_overlaps(lonlat, crs, bounds) -> bool:
+    """Whether lon/lat vertices (n, 2), each with its latitude and longitude exchanged, would
+    reach into ``bounds`` (left, bottom, right, top in ``crs``): the usual cause of an area
+    nowhere near the raster."""
+    if lonlat is None or not len(lonlat) or not (np.abs(lonlat[:, 0]) <= 90).all():
+        return False
+    with np.errstate(invalid="ignore"):
+        x, y = from_lonlat(crs, lonlat[:, 1], lonlat[:, 0])
+    if not (np.isfinite(x).all() and np.isfinite(y).all()):
+        return False
+    left, bottom, right, top = bounds
+    return bool(x.min() < right and x.max() > left and y.min() < top and y.max() > bottom)
 
 
 def _ground_cell_size(t: Affine, crs, shape):

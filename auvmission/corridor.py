@@ -26,6 +26,10 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 _SQRT2 = math.sqrt(2.0)
+#: Bands whose filtered rasters are kept (17 bytes a cell each): the drift radius grows along a
+#: mission, so its legs ask for one band after another, and a long budget would otherwise keep
+#: a copy of the raster per band.
+CACHED_BANDS = 8
 
 
 def band_of(r_m, cell_m):
@@ -46,6 +50,9 @@ class Corridor:
 
     def _filters(self, b: int):
         """(shallowest, deepest, known) rasters for band ``b``, cached."""
+        # a window wider than the raster's shorter side fits around no cell: nothing is known
+        # within it, as within any wider one, so all those bands share one set of rasters
+        b = min(int(b), (min(self.bathymetry.rows, self.bathymetry.cols) + 1) // 2)
         f = self._bands.get(b)
         if f is None:
             depth = self.bathymetry.depth
@@ -58,6 +65,8 @@ class Corridor:
             known = ndimage.minimum_filter(valid.astype(np.uint8), size=size, mode="constant",
                                            cval=0).astype(bool)
             f = (shallow.ravel(), deep.ravel(), known.ravel())
+            if len(self._bands) >= CACHED_BANDS:  # the oldest goes: a mission's radius grows
+                self._bands.pop(next(iter(self._bands)))
             self._bands[b] = f
         return f
 

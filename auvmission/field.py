@@ -41,7 +41,7 @@ from shapely.geometry import MultiPolygon, Point, Polygon, mapping, shape
 from shapely.ops import nearest_points, unary_union
 
 from .errors import InputError
-from .geo import from_lonlat, to_lonlat
+from .geo import from_lonlat, to_lonlat, transform_xy
 
 #: Segments used to approximate a circle's quarter (QGroundControl circles, buffers).
 QUAD_SEGS = 16
@@ -85,6 +85,8 @@ class Zone:
 
     name: str
     geometry: object  # shapely Polygon or MultiPolygon, projected
+    #: the file it was read from (None: made in code or read back from a plan's record)
+    source: str | None = field(default=None, compare=False)
 
 
 def _reproject(geom, fn):
@@ -744,7 +746,7 @@ def read_zones(path, crs) -> list:
     :class:`~auvmission.errors.InputError` naming the file and the offending value."""
     p, obj = _read(path)
     items = _fence_items(obj, p, False) if _is_qgc(obj) else _geojson_items(obj, p)
-    return [Zone(it[0], _to_projected(it, crs, p)) for it in items]
+    return [Zone(it[0], _to_projected(it, crs, p), str(p)) for it in items]
 
 
 def read_area(path, crs):
@@ -788,11 +790,94 @@ def plan_geofence_field(path, crs, buffer_m=0.0) -> FieldGeometry | None:
     if not items:
         return None
     inside = [_to_projected(it, crs, p) for it in items if it[2]]
-    zones = [Zone(it[0], _to_projected(it, crs, p)) for it in items if not it[2]]
+    zones = [Zone(it[0], _to_projected(it, crs, p), str(p)) for it in items if not it[2]]
     area = _union(inside, p, "geofence's inclusion area") if inside else None
     return FieldGeometry(crs=crs, area=area, zones=tuple(zones),
                          buffer_m=buffer_m, area_source=str(p) if inside else None,
                          zones_source=str(p) if zones else None)
+
+
+# ---------------------------------------------------------------------------- on the raster
+# A zone or an area is drawn in one tool and the raster comes from another; a polygon that lies
+# nowhere near the raster is almost always a mistake (lat and lon exchanged, a file of another
+# site), and one that would otherwise pass unnoticed: a zone off the raster constrains nothing,
+# an area off it leaves nothing to plan or check.
+
+def _distance_text(d_m: float) -> str:
+    return f"{d_m / 1000:.3g} km" if d_m >= 1000 else f"{d_m:.0f} m"
+
+
+def _raster_box(bounds, crs, field_crs):
+    """The raster's bounds as a polygon in the field's CRS."""
+    g = shapely.box(*[float(v) for v in bounds])
+    if crs is None or field_crs is None or crs == field_crs:
+        return g
+    dense = g.segmentize(max(g.length / 400.0, 1e-9))
+    return _reproject(dense, lambda x, y: transform_xy(crs, field_crs, x, y))
+
+
+def _lonlat_span(box_, crs) -> str:
+    """``42.22853..42.25931 N, -70.73959..-70.67223 E``: where the raster lies, in degrees."""
+    xy = shapely.get_coordinates(box_.segmentize(max(box_.length / 400.0, 1e-9)))
+    lon, lat = to_lonlat(crs, xy[:, 0], xy[:, 1])
+    return (f"{np.nanmin(lat):.5f}..{np.nanmax(lat):.5f} N, "
+            f"{np.nanmin(lon):.5f}..{np.nanmax(lon):.5f} E")
+
+
+def swapped_onto(geom, crs, box_) -> bool:
+    """Whether ``geom`` (projected into ``crs``) would overlap ``box_`` if the latitude and the
+    longitude of each of its vertices were exchanged: the usual cause of a polygon far off the
+    raster (a file written [lat, lon] where [lon, lat] was meant, or the other way round)."""
+    xy = shapely.get_coordinates(geom)
+    with np.errstate(invalid="ignore"):
+        lon, lat = to_lonlat(crs, xy[:, 0], xy[:, 1])
+        ok = np.isfinite(lon) & np.isfinite(lat) & (np.abs(lon) <= 90.0)  # a latitude then
+        if not ok.all():
+            return False
+        x, y = from_lonlat(crs, lat, lon)
+    pts = np.column_stack([x, y])
+    if not np.isfinite(pts).all():
+        return False
+    return bool(shapely.multipoints(pts).convex_hull.intersects(box_))
+
+
+def check_field_on_raster(field_geom, bounds, crs=None) -> list:
+    """The plausibility of a field (a :class:`FieldGeometry`, or None) against the raster it
+    is used with, whose ``bounds`` (x0, y0, x1, y1) are in ``crs`` (default: the field's own
+    CRS, which the readers project every file into).
+
+    The operating area must overlap the raster: an InputError says how far off it lies, and
+    whether exchanging lat and lon would put it on the raster. A no-go zone whose buffer does
+    not reach the raster constrains nothing over it: it stays, and a warning (the list
+    returned, one sentence each) names it, says how far off it lies and gives the same hint. A
+    zone partly on the raster, or off it but within its buffer of it, is what it should be."""
+    fg = field_geom
+    if fg is None or fg.empty:
+        return []
+    box_ = _raster_box(bounds, crs, fg.crs)
+    where = _lonlat_span(box_, fg.crs)
+
+    def hint(geom) -> str:
+        if swapped_onto(geom, fg.crs, box_):
+            return " (are lat and lon swapped? with them exchanged it lies on the raster)"
+        return ""
+
+    if fg.area is not None and not fg.area.intersects(box_):
+        d = float(fg.area.distance(box_))
+        raise InputError(
+            f"{fg.area_source or '--area'}: the operating area lies entirely off the raster, "
+            f"{_distance_text(d)} from it{hint(fg.area)}; give an area over the raster "
+            f"({where})")
+    out = []
+    for z in fg.zones:
+        d = float(z.geometry.distance(box_))
+        if d <= fg.buffer_m:
+            continue
+        out.append(
+            f"{z.source or fg.zones_source or '--avoid'}: no-go zone {z.name!r} lies entirely off "
+            f"the raster, {_distance_text(d)} from it{hint(z.geometry)}, so it constrains "
+            f"nothing over the raster; check its coordinates (the raster spans {where})")
+    return out
 
 
 def nearest_clear_point(fg: FieldGeometry, xy, need_m: float):

@@ -21,8 +21,9 @@ from .errors import FeatureError, InputError
 from .features import encoded
 from .features.geometric import geometric_features
 from .features.raster import FeatureRaster
-from .field import field_geometry, is_area_file, read_area
+from .field import check_field_on_raster, field_geometry, is_area_file, read_area
 from .geo import WGS84, crs_to_string, parse_crs, transform_xy
+from .bounds import MAX_PLAN_CELLS, check_endurance, check_site
 from .plan import SurveyPlan
 from .planners import Termination, default_iterations, get_planner, plan_multistart
 from .problem import SurveyProblem
@@ -152,7 +153,12 @@ def _load_habitat(bathy, habitat):
 def parse_point(value, bathy, flag: str, latlon: bool | None = None) -> np.ndarray:
     """A point given as ``"LAT,LON"`` (degrees) or ``"E,N"`` (metres in the raster's CRS), a
     text or a pair, as projected (x, y). ``latlon`` None decides: two numbers that are valid
-    latitude and longitude are lat/lon (eastings and northings never are)."""
+    latitude and longitude are lat/lon (eastings and northings never are).
+
+    A point that lands far outside the raster (farther than the raster is across: a misreading
+    rather than a point beside the survey) is refused when another reading of the same two
+    numbers lands on it (exchanged, or as LAT,LON instead of E,N, or the other way round), with
+    that reading offered, or when it reads as E,N but looks like degrees."""
     if isinstance(value, str):
         parts = [p for p in value.replace(" ", "").split(",") if p]
         try:
@@ -165,14 +171,93 @@ def parse_point(value, bathy, flag: str, latlon: bool | None = None) -> np.ndarr
         raise InputError(f"{flag} {value!r}: give two numbers, LAT,LON in degrees or E,N in "
                          "the raster's CRS")
     a, b = vals
+    pair = f"{a:.10g},{b:.10g}"
+    swapped = f"{b:.10g},{a:.10g}"
+    shown = value if isinstance(value, str) else pair
+    decided = latlon is None
     if latlon is None:
         latlon = abs(a) <= 90 and abs(b) <= 180
     if latlon:
         if abs(a) > 90 or abs(b) > 180:
-            raise InputError(f"{flag} {value!r}: give LAT,LON in degrees")
-        x, y = bathy.lonlat_to_xy(b, a)
-        return np.array([float(np.asarray(x).reshape(-1)[0]), float(np.asarray(y).reshape(-1)[0])])
-    return np.array([a, b])
+            hint = f" (did you mean {swapped}? latitude first)" if _is_latlon(b, a) else ""
+            raise InputError(f"{flag} {shown!r}: give LAT,LON in degrees{hint}")
+        xy = _lonlat_xy(bathy, a, b)
+        far = _far_off(bathy, xy)
+        if not far:
+            return xy
+        head = f"{flag} {shown!r}: read as LAT,LON it lies {_distance(far)} outside the raster"
+        if _is_latlon(b, a) and _on_raster(bathy, _lonlat_xy(bathy, b, a)):
+            raise InputError(f"{head}, but {swapped} lies on it; did you mean LAT,LON {swapped} "
+                             "(latitude first)?")
+        if decided and _on_raster(bathy, np.array([a, b])):
+            # small eastings and northings (a local grid) read as degrees too
+            how = f" (give metres as --start {pair})" if flag == "--launch" else ""
+            raise InputError(f"{head}, but E,N {pair} in the raster's CRS lies on it; did you "
+                             f"mean E,N {pair}?{how}")
+        return xy
+    xy = np.array([a, b])
+    far = _far_off(bathy, xy)
+    if not far:
+        return xy
+    head = (f"{flag} {shown!r}: read as E,N in the raster's CRS it lies {_distance(far)} "
+            "outside the raster")
+    degrees = " (give degrees with --launch or --start-latlon)" if flag == "--start" else ""
+    for lat, lon in ((a, b), (b, a)):  # the pair as LAT,LON, and exchanged
+        if _is_latlon(lat, lon) and _on_raster(bathy, _lonlat_xy(bathy, lat, lon)):
+            raise InputError(f"{head}, but LAT,LON {lat:.10g},{lon:.10g} lies on it; did you "
+                             f"mean LAT,LON {lat:.10g},{lon:.10g}?{degrees}")
+    if _on_raster(bathy, np.array([b, a])):
+        raise InputError(f"{head}, but E,N {swapped} lies on it; did you mean E,N {swapped} "
+                         "(easting first)?")
+    if abs(a) <= 180 and abs(b) <= 180:
+        # no projected coordinate near a real raster is this small: degrees, mistyped
+        x0, y0, x1, y1 = bathy.bounds
+        lon, lat = bathy.xy_to_lonlat(np.array([0.5 * (x0 + x1)]), np.array([0.5 * (y0 + y1)]))
+        why = (f"{a:.10g} is no latitude" if abs(a) > 90 else "as LAT,LON it lies "
+               f"{_distance(_off_raster_m(bathy, _lonlat_xy(bathy, a, b)))} outside it too")
+        raise InputError(f"{head}, and as degrees it is no place near it ({why}); did you mean "
+                         f"LAT,LON? The raster lies at about {float(lat[0]):.5f},"
+                         f"{float(lon[0]):.5f}{degrees}")
+    return xy
+
+
+def _on_raster(bathy, xy) -> bool:
+    return _off_raster_m(bathy, xy) == 0.0
+
+
+def _is_latlon(lat: float, lon: float) -> bool:
+    return abs(lat) <= 90 and abs(lon) <= 180
+
+
+def _lonlat_xy(bathy, lat: float, lon: float) -> np.ndarray:
+    with np.errstate(invalid="ignore"):
+        x, y = bathy.lonlat_to_xy(lon, lat)
+    return np.array([float(np.asarray(x).reshape(-1)[0]), float(np.asarray(y).reshape(-1)[0])])
+
+
+def _off_raster_m(bathy, xy) -> float:
+    """Distance (m) of a projected point from the raster's bounds (0 on it, inf when the point
+    could not be projected)."""
+    if not np.isfinite(xy).all():
+        return float("inf")
+    x0, y0, x1, y1 = bathy.bounds
+    dx = max(x0 - xy[0], 0.0, xy[0] - x1)
+    dy = max(y0 - xy[1], 0.0, xy[1] - y1)
+    return float(np.hypot(dx, dy))
+
+
+def _far_off(bathy, xy) -> float:
+    """The point's distance from the raster when it is farther off than the raster is across
+    (a misread rather than a point just beside the survey), else 0."""
+    x0, y0, x1, y1 = bathy.bounds
+    d = _off_raster_m(bathy, xy)
+    return d if d > float(np.hypot(x1 - x0, y1 - y0)) else 0.0
+
+
+def _distance(d_m: float) -> str:
+    if not np.isfinite(d_m):
+        return "beyond the raster's projection"
+    return f"{d_m / 1000:.4g} km" if d_m >= 1000 else f"{d_m:.0f} m"
 
 
 def _area_for_crop(area):
@@ -213,11 +298,21 @@ def build_problem(bathy_path, vehicle, budget_m, features=None, area=None, value
     if sum(v is not None for v in (start, start_latlon, launch)) > 1:
         raise InputError("give the launch once: --launch LAT,LON (or E,N), --start E,N or "
                          "--start-latlon LAT,LON")
+    if expansion_m is not None:
+        expansion_m = float(expansion_m)
+        if not (np.isfinite(expansion_m) and expansion_m > 0):
+            raise InputError(f"--expansion {expansion_m:g}: must be a positive distance in metres")
     prof = vehicle if isinstance(vehicle, VehicleProfile) else load_vehicle(vehicle)
+    # The sizes that grow with the input are checked before anything is sized by them
+    # (auvmission.bounds): the budget against the vehicle, the raster window before it is read,
+    # the budget against the site as soon as the raster is.
+    check_endurance(budget_m, prof)
     if isinstance(bathy_path, Bathymetry):
         bathy = bathy_path
     else:
-        bathy = Bathymetry.open(bathy_path, values=values, crs=crs, area=_area_for_crop(area))
+        bathy = Bathymetry.open(bathy_path, values=values, crs=crs, area=_area_for_crop(area),
+                                max_cells=MAX_PLAN_CELLS)
+    check_site(budget_m, bathy)
     xy = None
     if start is not None:
         xy = parse_point(start, bathy, "--start", latlon=False)
@@ -235,16 +330,17 @@ def build_problem(bathy_path, vehicle, budget_m, features=None, area=None, value
             rec = parse_point(recover, bathy, "--recover")
     buffer_m = prof.zone_buffer_m if avoid_buffer_m is None else float(avoid_buffer_m)
     fg = field_geometry(bathy.crs, area=area, avoid=avoid, buffer_m=buffer_m)
+    # an area off the raster is refused here; zones off it are warned about with the others
+    off_raster = check_field_on_raster(fg, bathy.bounds, bathy.crs)
     feats = _load_features(bathy, features, seed)
     space = FeatureSpace(random_state=seed).fit(feats)
     hab = _load_habitat(bathy, habitat)
-    if expansion_m is not None:
-        expansion_m = float(expansion_m)
-        if not (np.isfinite(expansion_m) and expansion_m > 0):
-            raise InputError(f"--expansion {expansion_m:g}: must be a positive distance in metres")
-    return SurveyProblem(bathy, feats, space, prof, budget_m, start=xy, expansion_m=expansion_m,
-                         habitat=hab, field_geometry=None if fg.empty else fg, recover=rec,
-                         recover_radius_m=recover_radius_m)
+    problem = SurveyProblem(bathy, feats, space, prof, budget_m, start=xy,
+                            expansion_m=expansion_m, habitat=hab,
+                            field_geometry=None if fg.empty else fg, recover=rec,
+                            recover_radius_m=recover_radius_m)
+    problem.warnings = list(problem.warnings) + off_raster
+    return problem
 
 
 def parse_params(items) -> dict:

@@ -63,8 +63,6 @@ class CellMasks:
         self._drift = {}
         self._gradient = []
         self._slope_ok = None
-        self._states = {}
-        self._flags = {}
         self._slot = np.full(0, -1, dtype=np.int64)
         self._stack = np.zeros(0, dtype=np.uint8)
 
@@ -97,12 +95,17 @@ class CellMasks:
         """Flat bool: the cell's ``(2 band + 1)``-square window is clear: with ``exact`` the
         corridor test itself (:class:`auvmission.corridor.Corridor`'s known, shallowest and
         deepest against the limits), else a little stricter at the limits."""
+        # bands beyond band_cap() are all False, as the cap's (one array for all of them)
+        band = min(int(band), self.band_cap())
         key = (band, bool(exact))
         m = self._drift.get(key)
         if m is None:
             m = ndimage.minimum_filter(self.clear(exact).view(np.uint8), size=2 * band + 1,
                                        mode="constant", cval=0).astype(bool).ravel()
-            self._drift[key] = m
+            # only the exact test is asked for again (the state checks); the other one goes
+            # into the band's flags once, so it is not kept (a byte a cell a band)
+            if exact:
+                self._drift[key] = m
         return m
 
     def _window(self, per_square, worst):
@@ -148,20 +151,19 @@ class CellMasks:
 
     def state_ok(self, band: int) -> np.ndarray:
         """Flat bool: every state check of a sample in the cell (area, bathymetry, depth limits,
-        drift corridor, zones) passes for a leg of drift ``band`` (``band`` 1 without drift)."""
-        m = self._states.get(band)
-        if m is None:
-            c = self.cons
-            m = self.drift_ok(band).copy()
-            if c.area_mask is not None:
-                m &= c.area_mask.ravel()
-            if c.field is not None:
-                cell = float(c.bathymetry.cell_size)
-                r_max = band_radius_max(band, cell) if c.corridor is not None else 0.0
-                need = c.zone_margin_m + r_max
-                clr = c._zone_clearance_raster()
-                m &= clr - 1.5 * cell - 0.5 * c.sample_spacing_m >= need + 1e-9
-            self._states[band] = m
+        drift corridor, zones) passes for a leg of drift ``band`` (``band`` 1 without drift).
+        Not kept: :meth:`flags` holds it, in its stack."""
+        band = min(int(band), self.band_cap())
+        c = self.cons
+        m = self.drift_ok(band).copy()
+        if c.area_mask is not None:
+            m &= c.area_mask.ravel()
+        if c.field is not None:
+            cell = float(c.bathymetry.cell_size)
+            r_max = band_radius_max(band, cell) if c.corridor is not None else 0.0
+            need = c.zone_margin_m + r_max
+            clr = c._zone_clearance_raster()
+            m &= clr - 1.5 * cell - 0.5 * c.sample_spacing_m >= need + 1e-9
         return m
 
     # ------------------------------------------------------------------ lookups
@@ -175,20 +177,18 @@ class CellMasks:
         """Flat uint8 per cell: bit 0 the :meth:`state_ok` of ``band``, bit 1 :meth:`slope_ok`,
         bit 2 the exact corridor test of ``band`` (:meth:`drift_ok` with ``exact``; set
         everywhere without drift), bit 3 the area mask (set everywhere without one). Cells on
-        the raster's edge are never marked in bit 0 (the erosion)."""
-        f = self._flags.get(band)
-        if f is None:
-            c = self.cons
-            f = self.state_ok(band).view(np.uint8) | (self.slope_ok().ravel().view(np.uint8) << 1)
-            if c.corridor is not None:
-                f |= self.drift_ok(band, exact=True).view(np.uint8) << 2
-            else:
-                f |= 4
-            if c.area_mask is not None:
-                f |= c.area_mask.ravel().view(np.uint8) << 3
-            else:
-                f |= 8
-            self._flags[band] = f
+        the raster's edge are never marked in bit 0 (the erosion). Built once per band, into
+        the stack (:meth:`_slots`), and not kept apart from it."""
+        c = self.cons
+        f = self.state_ok(band).view(np.uint8) | (self.slope_ok().ravel().view(np.uint8) << 1)
+        if c.corridor is not None:
+            f |= self.drift_ok(band, exact=True).view(np.uint8) << 2
+        else:
+            f |= 4
+        if c.area_mask is not None:
+            f |= c.area_mask.ravel().view(np.uint8) << 3
+        else:
+            f |= 8
         return f
 
     def frac(self, x, y):
@@ -197,21 +197,32 @@ class CellMasks:
         c0, a, f0, e = self._tf
         return (y - f0) / e - 0.5, (x - c0) / a - 0.5
 
+    def band_cap(self) -> int:
+        """The narrowest band whose window (``2 b + 1`` cells) is wider than the raster's shorter
+        side: no cell's window fits in the raster, so its drift masks are empty, and so are
+        those of every wider band; all of them share its flags. The stack of flags therefore
+        never holds more than this many bands, however long the budget."""
+        return (min(self.rows, self.cols) + 1) // 2
+
     def _slots(self, bands) -> np.ndarray:
         """Offset of each band's :meth:`flags` in the stack of flags of the bands seen so far
-        (one lookup for legs of mixed bands)."""
+        (one lookup for legs of mixed bands); bands beyond :meth:`band_cap` share its flags."""
         top = int(bands.max())
         if top >= len(self._slot) or (self._slot[bands] < 0).any():
             if top >= len(self._slot):
                 grown = np.full(max(top + 1, 2 * len(self._slot)), -1, dtype=np.int64)
                 grown[:len(self._slot)] = self._slot
                 self._slot = grown
-            new = [int(b) for b in np.unique(bands) if self._slot[b] < 0]
+            cap = self.band_cap()
+            new = [int(b) for b in np.unique(np.minimum(bands, cap)) if self._slot[b] < 0]
             n = self.rows * self.cols
             base = len(self._stack) // n
             self._stack = np.concatenate([self._stack] + [self.flags(b) for b in new])
             for k, b in enumerate(new):
                 self._slot[b] = (base + k) * n
+            wide = np.unique(bands[bands > cap])
+            if wide.size:
+                self._slot[wide] = self._slot[cap]
         return self._slot[bands]
 
     def legs_sure(self, ry, rx, bands):

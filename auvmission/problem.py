@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -10,6 +11,7 @@ import numpy as np
 from .constraints import Constraints
 from .errors import InputError, PlanningError
 from .legs import sample_leg
+from .bounds import check_legs, check_site
 from .metrics import evaluate_path
 from .resolution import (  # noqa: F401  (also imported from here)
     EXPANSION_BUDGET_DIVISOR, EXPANSION_MIN_CELLS, MIN_BUDGET_CELLS, MIN_EXPANSION_CELLS,
@@ -75,11 +77,15 @@ class SurveyProblem:
         if not np.isfinite(self.budget_m) or self.budget_m <= 0:
             raise InputError(f"budget {self.budget_m} m: must be a positive distance in metres")
         check_resolution(self.budget_m, b.cell_size)  # refuses a budget of under 2 cells
+        # before anything is sized by the budget: a track longer than the site can hold
+        check_site(self.budget_m, b, flag="budget")
+        max_leg = getattr(self.vehicle, "max_leg_length_m", None)
         if self.expansion_m is None:
-            self.expansion_m = default_expansion_m(self.budget_m, b.cell_size,
-                                                   getattr(self.vehicle, "max_leg_length_m", None))
-        if self.expansion_m <= 0:
+            self.expansion_m = default_expansion_m(self.budget_m, b.cell_size, max_leg)
+        if not self.expansion_m > 0:
             raise InputError("the expansion distance must be positive (metres)")
+        # the planners' paths, trees and rollouts hold up to one entry per leg
+        check_legs(self.budget_m, min(float(self.expansion_m), float(max_leg or math.inf)))
         self.warnings = check_resolution(self.budget_m, b.cell_size, self.expansion_m)
         if self.budget_m < self.expansion_m:
             raise InputError(

@@ -204,3 +204,60 @@ def test_constraints_keep_the_corridor_clear_of_unknown_seafloor(rough):
     # after 2500 m the radius is 30 m, the hole 30 m away: not safe
     assert c.state_reasons(near[None, :], along_m=2500.0)[0] == "drift"
     assert Constraints(rough, exact_nav(v)).state_valid(near[None, :], along_m=2500.0)[0]
+
+
+# ---------------------------------------------------------------------- on the raster
+def swapped_geojson(path, polys, names):
+    """Zones written [lat, lon] where GeoJSON wants [lon, lat] (the usual mistake)."""
+    feats = [{"type": "Feature", "properties": {"name": n},
+              "geometry": {"type": "Polygon",
+                           "coordinates": [[[lat, lon] for lon, lat in lonlat_ring(p)]]}}
+             for p, n in zip(polys, names)]
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
+    return path
+
+
+@pytest.fixture(scope="module")
+def small():
+    return grid(np.full((100, 100), 20.0))  # 500 x 500 m from (X0, Y0)
+
+
+def test_zones_on_the_raster_give_no_warning(small, tmp_path):
+    from auvmission.field import check_field_on_raster, field_geometry
+
+    on = write_geojson(tmp_path / "on.geojson", [square(100, 100, 50)], ["moorings"])
+    # just off the edge, but its buffer reaches onto the raster: it still keeps the plan clear
+    beside = write_geojson(tmp_path / "beside.geojson", [square(505, 100, 50)], ["beside"])
+    fg = field_geometry(CRS, avoid=[on, beside], buffer_m=10.0)
+    assert check_field_on_raster(fg, small.bounds, small.crs) == []
+    assert check_field_on_raster(None, small.bounds) == []
+
+
+def test_a_zone_off_the_raster_is_named_with_its_distance_and_the_swap(small, tmp_path):
+    from auvmission.field import check_field_on_raster, field_geometry
+
+    swapped = swapped_geojson(tmp_path / "swapped.geojson", [square(100, 100, 50)],
+                              ["moorings"])
+    far = write_geojson(tmp_path / "far.geojson", [square(3000, 100, 50)], ["other site"])
+    ok = write_geojson(tmp_path / "ok.geojson", [square(100, 100, 50)], ["fine"])
+    fg = field_geometry(CRS, avoid=[swapped, far, ok], buffer_m=10.0)
+    warnings = check_field_on_raster(fg, small.bounds, small.crs)
+    assert len(warnings) == 2
+    w_swap, w_far = warnings
+    assert w_swap.startswith(f"{swapped}: no-go zone 'moorings' lies entirely off the raster")
+    assert "km from it" in w_swap and "are lat and lon swapped?" in w_swap
+    assert w_far.startswith(f"{far}: no-go zone 'other site'") and "2.5 km from it" in w_far
+    assert "swapped" not in w_far  # exchanged, it would not be on the raster either
+    assert "42." in w_far and "N" in w_far  # where the raster is, to compare with
+
+
+def test_an_area_off_the_raster_is_refused(small, tmp_path):
+    from auvmission.field import check_field_on_raster, field_geometry
+
+    area = swapped_geojson(tmp_path / "area.geojson", [square(0, 0, 400)], ["area"])
+    fg = field_geometry(CRS, area=area)
+    with pytest.raises(InputError, match="the operating area lies entirely off the raster") as e:
+        check_field_on_raster(fg, small.bounds, small.crs)
+    assert "are lat and lon swapped?" in str(e.value) and str(area) in str(e.value)
+    inside = write_geojson(tmp_path / "inside.geojson", [square(0, 0, 400)])
+    assert check_field_on_raster(field_geometry(CRS, area=inside), small.bounds) == []

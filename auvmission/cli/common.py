@@ -159,8 +159,8 @@ def handle_errors(func):
             click.echo(f"{what}; no file was left half-written", err=True)
             sys.exit(code)
         except MemoryError:
-            click.echo("error: out of memory; crop the raster with --area or use a coarser grid",
-                       err=True)
+            click.echo("error: out of memory: a smaller --budget, fewer --iterations or a raster "
+                       "cropped with --area needs less", err=True)
             sys.exit(2)
         except (click.exceptions.ClickException, click.exceptions.Abort,
                 click.exceptions.Exit):

@@ -11,6 +11,7 @@ from .common import (
     check_field_options,
     crs_option,
     dive_ends,
+    echo_warnings,
     handle_errors,
     interruption,
     values_option,
@@ -77,7 +78,7 @@ def upload(mission_file, url, bathy_path, vehicle, force, launch, recover, recov
     """
     from .. import formats
     from ..errors import AuvMissionError, InputError
-    from ..field import field_geometry
+    from ..field import check_field_on_raster, field_geometry
     from ..link.compare import ARDUSUB_CHANGES
     from ..link.items import read_items
     from ..link.urls import check_url
@@ -95,6 +96,7 @@ def upload(mission_file, url, bathy_path, vehicle, force, launch, recover, recov
     if avoid or area is not None:
         buffer_m = prof.zone_buffer_m if avoid_buffer is None else avoid_buffer
         field = field_geometry(bathy.crs, area=area, avoid=list(avoid) or None, buffer_m=buffer_m)
+    echo_warnings(check_field_on_raster(field, bathy.bounds, bathy.crs))
     ends = dive_ends(bathy, prof, launch, recover, recover_radius, mission=mission,
                      path=mission_file)
     report = validate_file(mission_file, bathy, prof, mission=mission, field=field, **ends)

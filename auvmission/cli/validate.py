@@ -11,6 +11,7 @@ from .common import (
     check_outputs,
     crs_option,
     dive_ends,
+    echo_warnings,
     handle_errors,
     overwrite_option,
     plan_raster,
@@ -58,7 +59,7 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
     """
     from .. import formats
     from ..errors import InputError
-    from ..field import field_geometry, plan_geofence_field
+    from ..field import check_field_on_raster, field_geometry, plan_geofence_field
     from ..io import atomic_write, check_output
     from ..mission import Mission
     from ..plan import SurveyPlan, is_survey_plan, plan_bathymetry
@@ -86,6 +87,7 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
         bathy = plan_bathymetry(plan, mission_file, bathy_path, values=values, crs=raster_crs)
         field = given_field(bathy.crs, prof.zone_buffer_m) or plan.field_geometry()
         mission = Mission.from_plan(plan, prof, bathy)
+        echo_warnings(check_field_on_raster(field, bathy.bounds, bathy.crs))
         ends = dive_ends(bathy, prof, launch, recover, recover_radius, plan=plan,
                          path=mission_file)
         report = validate(mission, bathy, prof, source=str(mission_file), field=field, **ends)
@@ -102,6 +104,7 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
                 click.echo(f"checked against the geofence of {mission_file}: "
                            f"{'an operating area' if field.area is not None else 'no area'}, "
                            f"{len(field.zones)} no-go zone(s) (--area/--avoid replace it)")
+        echo_warnings(check_field_on_raster(field, bathy.bounds, bathy.crs))
         ends = dive_ends(bathy, prof, launch, recover, recover_radius, mission=mission,
                          path=mission_file)
         report = validate_file(mission_file, bathy, prof, fmt=fmt, mission=mission, field=field,

@@ -48,6 +48,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from ..errors import InputError, PlanningError
+from ..bounds import MAX_ITERATIONS, MAX_RESTARTS, SEARCH_MEMORY_BYTES, fmt_bytes
 
 PLANNERS: dict = {}
 
@@ -284,6 +285,9 @@ class Termination:
 
     max_iterations: int | None = None
     time_limit_s: float | None = None
+    #: the most iterations the search state may grow to (:meth:`Planner.bounded`) in a run
+    #: bounded by time alone; unlike ``max_iterations`` it sizes nothing in advance
+    iteration_cap: int | None = None
     _t0: float = field(default=0.0, repr=False)
 
     def __post_init__(self):
@@ -291,6 +295,10 @@ class Termination:
             raise InputError("a planner needs an iteration limit, a time limit, or both")
         if self.max_iterations is not None and self.max_iterations < 1:
             raise InputError("--iterations must be at least 1")
+        if self.max_iterations is not None and self.max_iterations > MAX_ITERATIONS:
+            raise InputError(f"--iterations {self.max_iterations}: at most {MAX_ITERATIONS} per "
+                             "start (hours of planning; the paper's planners run 10000); give "
+                             "fewer, or --time-limit")
         if self.time_limit_s is not None and self.time_limit_s <= 0:
             raise InputError("--time-limit must be positive (seconds)")
 
@@ -307,6 +315,8 @@ class Termination:
 
     def done(self, iterations: int) -> bool:
         if self.max_iterations is not None and iterations >= self.max_iterations:
+            return True
+        if self.iteration_cap is not None and iterations >= self.iteration_cap:
             return True
         return self.timed_out()
 
@@ -368,7 +378,64 @@ class Planner:
         for k, v in params.items():
             self.params[k] = self.parameters[k].check(self.name, k, v)
 
+    def memory_estimate(self, problem, iterations: int) -> float:
+        """Bytes the search state of one start holds after ``iterations`` iterations on
+        ``problem`` (an upper estimate, computed before the run): what grows with the
+        iterations (a tree's nodes) and what the parameters size (pools, rollouts). 0 for a
+        planner whose memory does not grow with them (its batches are bounded by design)."""
+        return 0.0
+
+    def bounded(self, problem, stop: Termination) -> Termination:
+        """``stop`` as this planner may run it on ``problem``: an InputError when its
+        iterations would make the search state larger than :data:`SEARCH_MEMORY_BYTES`
+        (:meth:`memory_estimate`); a run bounded by time alone also stops at the most
+        iterations that fit (:attr:`Termination.iteration_cap`, status ``iteration_limit``).
+        The estimate is made before anything is allocated."""
+        limit = float(SEARCH_MEMORY_BYTES)
+        if stop.max_iterations is not None:
+            need = float(self.memory_estimate(problem, int(stop.max_iterations)))
+            if need <= limit:
+                return stop
+            fit = self._iterations_within(problem, limit)
+            per = need / max(int(stop.max_iterations), 1)
+            if fit < 1:
+                raise InputError(
+                    f"{self.name}: even one iteration would hold about {fmt_bytes(need)} at this "
+                    f"budget, expansion and these parameters, more than the "
+                    f"{fmt_bytes(limit)} a start may hold; lower --budget, raise --expansion or "
+                    "lower the planner's pool and rollout sizes (--param)")
+            raise InputError(
+                f"{self.name}: {stop.max_iterations} iterations would hold about "
+                f"{fmt_bytes(need)} of search state (about {fmt_bytes(per)} an iteration at this "
+                f"budget and expansion), more than the {fmt_bytes(limit)} a start may hold; "
+                f"give --iterations {fit} or fewer")
+        fit = self._iterations_within(problem, limit)
+        if fit >= MAX_ITERATIONS:
+            return stop
+        if fit < 1:
+            raise InputError(
+                f"{self.name}: even one iteration would hold about "
+                f"{fmt_bytes(self.memory_estimate(problem, 1))} at this budget, expansion and "
+                f"these parameters, more than the {fmt_bytes(limit)} a start may hold; lower "
+                "--budget, raise --expansion or lower the planner's pool and rollout sizes")
+        return Termination(time_limit_s=stop.time_limit_s, iteration_cap=fit)
+
+    def _iterations_within(self, problem, limit: float) -> int:
+        """The most iterations (up to :data:`MAX_ITERATIONS`) whose :meth:`memory_estimate`
+        is within ``limit`` (bisection: the estimate grows with the iterations); 0 if none."""
+        if self.memory_estimate(problem, MAX_ITERATIONS) <= limit:
+            return MAX_ITERATIONS
+        lo, hi = 0, MAX_ITERATIONS
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if self.memory_estimate(problem, mid) <= limit:
+                lo = mid
+            else:
+                hi = mid
+        return lo
+
     def plan(self, problem, stop: Termination, seed: int = 0) -> PlanResult:
+        stop = self.bounded(problem, stop)
         stop.start()
         rng = np.random.default_rng(seed)
         with problem.constraints.tally() as rejections, _single_thread_blas():
@@ -382,10 +449,15 @@ class Planner:
         # is no survey: the same answer as no path at all
         flown = float(np.hypot(*np.diff(path, axis=0).T).sum()) if len(path) >= 2 else 0.0
         if len(path) < 2 or flown < 1e-6:
+            top = result.rejections.most_common(1)
+            if top and top[0][0] == "outside_area":
+                # most paths leave the raster: a longer budget cannot help
+                fix = "a shorter budget (most paths leave the raster) or another start"
+            else:
+                fix = "another start, a longer budget or a vehicle with looser limits"
             raise PlanningError(
                 f"{self.name}: found no feasible plan "
-                f"(rejections: {fmt_counts(result.rejections)}); try another start, a longer "
-                "budget or a vehicle with looser limits"
+                f"(rejections: {fmt_counts(result.rejections)}); try {fix}"
             )
         result.metrics = problem.evaluate(result.path)
         return result
@@ -458,6 +530,11 @@ def plan_multistart(planner: Planner, problem, stop: Termination, seed: int = 0,
     (lower is better), as the paper does with three starts."""
     if restarts < 1:
         raise InputError("--restarts must be at least 1")
+    if restarts > MAX_RESTARTS:
+        raise InputError(f"--restarts {restarts}: at most {MAX_RESTARTS} (the starts run one "
+                         "after another; the paper keeps the best of 3)")
+    # every start's limits are checked before the first one runs (and its seeds are drawn)
+    planner.bounded(problem, stop.split(restarts))
     seeds = np.random.SeedSequence(seed).spawn(restarts)
     best = None
     total = Counter()

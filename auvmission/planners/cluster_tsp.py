@@ -79,7 +79,7 @@ import math
 import numpy as np
 from scipy import ndimage
 
-from ..errors import PlanningError
+from ..errors import InputError, PlanningError
 from ..legs import angle_diff, split_pieces
 from .base import Checks, Param, Planner, PlanResult, Status, register
 from .start import choose_start
@@ -92,6 +92,11 @@ GEOMETRIC_NOTE = (
 
 #: Sideways offsets (fractions of the leg length) tried for a detour around a failing leg.
 DETOUR_FRACTIONS = (0.25, -0.25, 0.5, -0.5)
+#: Most candidate nodes (clusters x ``max_nodes_per_cluster``): every pair of them is an arc
+#: checked in pieces and held in the solver's matrices, so memory grows with their square
+#: (500 nodes: 250 000 arcs, several hundred MB with the pieces of their checks; the default
+#: 10 clusters x 8 nodes is 80).
+MAX_NODES = 500
 _LABEL_CHUNK = 200_000
 
 
@@ -104,13 +109,15 @@ class ClusterTSPPlanner(Planner):
     checks = Checks(iterations=50, field_iterations=40, beats_transects_on="m_c")
     parameters = {
         "n_clusters": Param(None, "mixture clusters; default the feature space's own (10 by "
-                                  "default)", int, low=2, optional=True),
+                                  "default)", int, low=2, high=100, optional=True),
         "min_region_cells": Param(None, "drop spatial regions smaller than this many cells; "
                                         "default max(20, 0.1 % of the valid cells)", int, low=1,
                                   optional=True),
-        "max_nodes_per_cluster": Param(8, "most candidate nodes per cluster type", int, low=1),
+        "max_nodes_per_cluster": Param(8, "most candidate nodes per cluster type", int, low=1,
+                                       high=MAX_NODES),
         "points_per_region": Param(1, "nodes per region: the state-valid cell nearest the "
-                                      "centroid, then random state-valid cells", int, low=1),
+                                      "centroid, then random state-valid cells", int, low=1,
+                                   high=MAX_NODES),
         "time_limit_s": Param(30.0, "routing search time limit in seconds (the termination's "
                                     "time limit applies when smaller)", float, low=0.0,
                               low_open=True),
@@ -118,15 +125,23 @@ class ClusterTSPPlanner(Planner):
                                       "default the termination's iteration limit", int, low=1,
                                 optional=True),
         "max_repairs": Param(3, "times a node whose legs fail the motion check is dropped and "
-                                "the route solved again", int, low=0),
+                                "the route solved again", int, low=0, high=100),
         "turn_solves": Param(6, "times the route is solved again with the length its turning "
-                                "manoeuvres add in the costs of its arcs", int, low=0),
+                                "manoeuvres add in the costs of its arcs", int, low=0, high=100),
         "extend_rounds": Param(2, "times the node set is extended with the cells of missed "
                                   "clusters nearest the route and the route solved again", int,
-                               low=0),
+                               low=0, high=10),
     }
 
     def _plan(self, problem, stop, rng) -> PlanResult:
+        k = self.params["n_clusters"] or int(problem.space.n_clusters_)
+        per = self.params["max_nodes_per_cluster"]
+        if k * per > MAX_NODES:
+            # checked before the cells are labelled: the arcs grow with the nodes' square
+            raise InputError(
+                f"tsp: {k} clusters x {per} nodes per cluster make {k * per} candidate nodes, "
+                f"more than the {MAX_NODES} whose arcs (every pair) can be checked and solved; "
+                f"give --param max_nodes_per_cluster={max(MAX_NODES // k, 1)} or fewer clusters")
         return _TSPRun(self, problem, stop, rng).run()
 
 class _TSPRun:

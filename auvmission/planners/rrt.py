@@ -167,16 +167,16 @@ class InfoRRT(Planner):
     parameters = {
         "aim_probability": Param(0.8, "probability of aiming at the most informative sampled "
                                       "location", float, low=0.0, high=1.0),
-        "n_aim": Param(100, "locations sampled per aim", int, low=1),
+        "n_aim": Param(100, "locations sampled per aim", int, low=1, high=100_000),
         "k_nearest": Param(50, "nearest tree nodes considered for expansion", int, low=1),
         "aim_pool": Param(10_000, "seeded pool of valid locations the targets are drawn from",
-                          int, low=1),
+                          int, low=1, high=1_000_000),
         "n_rerank": Param(8, "tree paths by path reward, and by their M_K, completed and "
-                             "ranked by M_K", int, low=1),
+                             "ranked by M_K", int, low=1, high=1000),
         "min_step_fraction": Param(0.25, "shortest final step, as a fraction of the expansion "
                                          "distance", float, low=0.0, high=1.0, low_open=True),
         "start_candidates": Param(200, "candidate starts scored for the informative start",
-                                  int, low=1),
+                                  int, low=1, high=100_000),
         "complete": Param(True, "extend the candidate paths by coverage legs (greedy on M_K) "
                                 "while budget remains, before ranking them (never raises M_K)",
                           bool),
@@ -188,6 +188,28 @@ class InfoRRT(Planner):
 
     def _plan(self, problem, stop, rng) -> PlanResult:
         return _RRTRun(problem, self.params, rng).run(stop)
+
+    def memory_estimate(self, problem, iterations: int) -> float:
+        """The tree's arrays (:class:`_Tree`: one node per iteration at most, each holding its
+        ancestors' ids, its leg's padded features and its K centre distances; the capacity
+        doubles from at most 65 536, and while it doubles the old arrays are held too), the aim
+        pool with its distance block against one leg, and the gather of the nearest nodes'
+        path features."""
+        p = self.params
+        step = step_length_m(problem)
+        leg_max = int(math.ceil(step / float(problem.sample_spacing_m))) + 2
+        depth_max = int(float(problem.budget_m) // step) + 3
+        dim = int(problem.space.n_features_)
+        k = len(problem.space.centres_w_)
+        node = 8.0 * (11 + k + depth_max + leg_max * (dim + 1)) + 1
+        n = int(iterations) + 1
+        cap0 = cap = max(16, min(n, 1 << 16))
+        while cap < n:
+            cap *= 2
+        held = cap + (cap // 2 if cap > cap0 else 0)
+        pool = 8.0 * p["aim_pool"] * (4 + dim + k + leg_max)
+        gather = 16.0 * min(p["k_nearest"] * depth_max, n) * leg_max * dim
+        return node * held + pool + gather
 
 
 class _RRTRun:

@@ -63,12 +63,14 @@ import numpy as np
 
 from ..errors import InputError, PlanningError
 from ..legs import n_pieces, sample_legs
+from ..bounds import SAMPLES_PER_BATCH
 from .base import Checks, Param, Planner, PlanResult, Status, register
 from .start import step_length_m
 from .toolkit import objective_terms
 
 SHAPES = ("broad_grid", "lawnmower")
-#: Candidates generated and scored at once.
+#: Candidates generated and scored at once (fewer when their samples would exceed
+#: :data:`auvmission.bounds.SAMPLES_PER_BATCH`, see :meth:`TemplatePlacement.batch_size`).
 BATCH = 250
 #: Most turns a cut corner may take (a vehicle needing more cannot fly templates).
 MAX_CORNER_TURNS = 12
@@ -252,7 +254,7 @@ class TemplatePlacement(Planner):
     checks = Checks(iterations=80, field_iterations=150, quality_iterations=400)
     parameters = {
         "n_candidates": Param(1000, "random template placements scored (an iteration limit caps "
-                                    "them)", int, low=1),
+                                    "them)", int, low=1, high=10_000_000),
         "shapes": Param("broad_grid,lawnmower", "templates drawn from", str, choices=SHAPES,
                         multiple=True),
         "line_spacing_m": Param(None, "lawnmower line spacing (m); default: the expansion "
@@ -295,7 +297,37 @@ class TemplatePlacement(Planner):
                     f"vehicle's corners (its segments must be at least {seg_min:.1f} m for the "
                     "turns); raise the budget or use a free-form planner (rrt, mcts)"
                 )
+        if problem.start is None and problem.recover is None:
+            self._check_fits(problem, shapes, min_scale, spacing, geom)
         return n, shapes, min_scale, spacing, geom
+
+    @staticmethod
+    def _check_fits(problem, shapes, min_scale, spacing, geom):
+        """PlanningError when no template of the shortest length drawn fits on the raster:
+        a rectangle of sides a and b fits in the raster's box only if neither side is longer
+        than its diagonal and its area is within the box's (a necessary condition, so no
+        template that could fit is ever refused). Without it every candidate would be drawn,
+        sampled and dropped for leaving the raster."""
+        x0, y0, x1, y1 = problem.bathymetry.bounds
+        w_box, h_box = x1 - x0, y1 - y0
+        across, area = math.hypot(w_box, h_box), w_box * h_box
+        length = min_scale * float(problem.budget_m)
+        dc = geom.shortening_m
+        sides = []
+        if "broad_grid" in shapes:
+            seg = (length + 4.0 * dc) / 5.0
+            sides.append((np.array([seg]), np.array([2.0 * seg])))
+        if "lawnmower" in shapes:
+            k = np.arange(1, max(max_lines(length, spacing, dc), 2))  # lines - 1
+            line = (length + 2.0 * k * dc - k * spacing) / (k + 1)
+            sides.append((line, k * spacing))
+        for a, b in sides:
+            if ((np.maximum(a, b) <= across) & (a * b <= area)).any():
+                return
+        raise PlanningError(
+            f"templates: no {length:g} m template ({', '.join(shapes)}) fits on the raster "
+            f"({w_box:.0f} x {h_box:.0f} m): every one would leave it; lower --budget or use a "
+            "free-form planner (rrt, mcts)")
 
     def _draw(self, problem, rng, n, shapes, min_scale, spacing, geom, room=None):
         """n random candidates: (corners list, description list). ``room(centres)``: the length
@@ -400,11 +432,12 @@ class TemplatePlacement(Planner):
         done = 0
         n_prefiltered = n_checked = n_feasible = 0
         status = Status.ITERATION_LIMIT  # every candidate scored
+        batch = self.batch_size(problem)
         while done < n_total:
             if stop.done(done):
                 status = stop.status()
                 break
-            m = min(BATCH, n_total - done)
+            m = min(batch, n_total - done)
             corners, desc = self._draw(problem, rng, m, shapes, min_scale, spacing, geom, room)
             mk = self._score(problem, corners)
             done += m
@@ -431,6 +464,16 @@ class TemplatePlacement(Planner):
         return PlanResult(path=best_path, status=status, iterations=done,
                           reward=best_mk if best_desc else 0.0, rewards=rewards, info=info,
                           leg_kinds=kinds)
+
+    @staticmethod
+    def batch_size(problem) -> int:
+        """Candidates scored at once: :data:`BATCH`, or fewer so that their samples stay within
+        :data:`~auvmission.bounds.SAMPLES_PER_BATCH`. A template measures at most the budget
+        and is sampled every ``sample_spacing_m`` with each leg's end (a lawnmower has at most
+        one leg per spacing of its length, the cut corners a few more), so a candidate has at
+        most ``2 x budget / spacing`` samples and some for its corners."""
+        per = 2.0 * float(problem.budget_m) / float(problem.sample_spacing_m) + 64.0
+        return int(max(1, min(BATCH, SAMPLES_PER_BATCH // per)))
 
     @staticmethod
     def _room(problem, routes, centres):

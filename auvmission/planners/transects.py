@@ -19,10 +19,12 @@ import numpy as np
 
 from ..errors import InputError, PlanningError
 from ..legs import n_pieces, n_steps
+from ..bounds import SAMPLES_PER_BATCH
 from .base import Checks, Param, Planner, PlanResult, Status, fmt_counts, register
 from .start import step_length_m
 
-#: Lines drawn and checked together.
+#: Lines drawn and checked together (fewer when their samples would exceed
+#: :data:`auvmission.bounds.SAMPLES_PER_BATCH`).
 BATCH = 128
 #: Default number of lines tried before giving up.
 MAX_TRIES = 4000
@@ -52,9 +54,11 @@ def sample_transects(problem, n: int, rng, max_tries: int = MAX_TRIES, start=Non
     t = np.linspace(0.0, 1.0, m)
     paths: list = []
     tries = 0
+    # every line's samples are held at once: a batch of long lines has fewer of them
+    batch = int(max(1, min(BATCH, SAMPLES_PER_BATCH // m)))
     with c.tally() as why:
         while len(paths) < n and tries < max_tries and not (stop is not None and stop.timed_out()):
-            b = min(BATCH, max_tries - tries)
+            b = min(batch, max_tries - tries)
             tries += b
             _batch(problem, c, b, rng, start, length, leg, t, m, paths, n)
     return paths, tries, why
@@ -148,11 +152,21 @@ class RandomTransect(Planner):
     name = "transect"
     checks = Checks(iterations=1, beats_transects_on=None)  # it is the transects
     parameters = {
-        "max_tries": Param(MAX_TRIES, "random lines tried before reporting failure", int, low=1),
+        "max_tries": Param(MAX_TRIES, "random lines tried before reporting failure", int, low=1,
+                           high=10_000_000),
     }
 
     def _plan(self, problem, stop, rng) -> PlanResult:
         max_tries = self.params["max_tries"]
+        x0, y0, x1, y1 = problem.bathymetry.bounds
+        across = math.hypot(x1 - x0, y1 - y0)
+        if problem.recover is None and problem.budget_m > across:
+            # a straight line longer than the raster's diagonal leaves it, wherever it starts:
+            # said at once instead of after max_tries lines of samples
+            raise PlanningError(
+                f"transect: a straight line of {problem.budget_m:g} m cannot fit on the raster, "
+                f"{math.floor(across)} m across its diagonal; lower --budget to "
+                f"{math.floor(across)} or less, or use another planner")
         if problem.recover is not None:
             paths, tries, why = _transects_with_return(problem, rng, max_tries, stop)
         else:

@@ -274,3 +274,41 @@ def test_area_holes_are_written_as_exclusion_polygons(bathy):
     exclusion = [len(p["polygon"]) for p in fence["polygons"] if not p["inclusion"]]
     assert inclusion == [4] and exclusion == [4, 4]  # the area's hole, the zone (its hole left out)
     assert qgc_geofence(None) == {"circles": [], "polygons": [], "version": 2}
+
+
+def swapped_file(path, bathy, rings_xy, names):
+    """Polygons written [lat, lon] where GeoJSON wants [lon, lat]."""
+    feats = [{"type": "Feature", "properties": {"name": n},
+              "geometry": {"type": "Polygon", "coordinates": [
+                  [list(lonlat(bathy, x, y)) for x, y in ring + ring[:1]]]}}
+             for ring, n in zip(rings_xy, names)]
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
+    return path
+
+
+def test_plan_warns_of_a_zone_off_the_raster_and_keeps_the_warning(site, tmp_path):
+    x0, y0 = site["x0"], site["y0"]
+    zones = swapped_file(tmp_path / "swapped.geojson", Bathymetry.open(CROP),
+                         [box(x0 + 560, y0 + 560, 120, 120)], ["moorings"])
+    out = tmp_path / "p.geojson"
+    res = run("plan", CROP, "--vehicle", "sparus2", "--budget", 400, "--planner", "templates",
+              "--iterations", 30, "--restarts", 1, "--avoid", zones, "-o", out)
+    assert res.exit_code == 0, res.output
+    lines = [ln for ln in res.stderr.splitlines() if ln.startswith("warning: ")]
+    assert len(lines) == 1, res.stderr
+    assert f"{zones}: no-go zone 'moorings' lies entirely off the raster" in lines[0]
+    assert "km from it" in lines[0] and "are lat and lon swapped?" in lines[0]
+    assert any("moorings" in w for w in SurveyPlan.load(out).warnings)
+
+
+def test_plan_refuses_an_area_off_the_raster(site, tmp_path):
+    x0, y0 = site["x0"], site["y0"]
+    area = swapped_file(tmp_path / "area.geojson", Bathymetry.open(CROP),
+                        [box(x0 + 60, y0 + 60, 880, 880)], ["area"])
+    res = run("plan", CROP, "--budget", 400, "--iterations", 10, "--area", area,
+              "-o", tmp_path / "p.geojson")
+    assert_clean_error(res, "does not overlap the raster", "are lat and lon swapped?")
+    # a box in degrees with the two exchanged, the same
+    res = run("plan", CROP, "--budget", 400, "--iterations", 10,
+              "--area", "lonlat:42.244,-70.74,42.25,-70.72", "-o", tmp_path / "p.geojson")
+    assert_clean_error(res, "are lat and lon swapped?")

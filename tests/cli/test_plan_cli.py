@@ -132,3 +132,46 @@ def test_shared_options_are_declared_once_in_common():
         assert opts["output"].required
         if n != "evaluate":
             assert opts["planner"].default == "rrt"
+
+
+@pytest.fixture(scope="module")
+def centre(site_files):
+    """(lat, lon) and (E, N) of the synthetic site's centre."""
+    from auvmission.bathymetry import Bathymetry
+
+    b = Bathymetry.open(site_files[0])
+    x0, y0, x1, y1 = b.bounds
+    x, y = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+    lon, lat = b.xy_to_lonlat([x], [y])
+    return (round(float(lat[0]), 6), round(float(lon[0]), 6)), (round(x, 1), round(y, 1))
+
+
+@pytest.mark.parametrize("flag, given, needle", [
+    # read as E,N (95 is no latitude): far outside the raster, and as degrees nowhere near it
+    ("--launch", lambda ll, en: "95,-70.7", "did you mean LAT,LON? The raster lies at about"),
+    # LON,LAT: read as LAT,LON it is far off, exchanged it is on the raster
+    ("--launch", lambda ll, en: f"{ll[1]},{ll[0]}", "did you mean LAT,LON {lat},{lon}"),
+    ("--start-latlon", lambda ll, en: f"{ll[1]},{ll[0]}", "did you mean LAT,LON {lat},{lon}"),
+    # degrees given to the E,N option
+    ("--start", lambda ll, en: f"{ll[0]},{ll[1]}", "did you mean LAT,LON {lat},{lon}?"),
+    # N,E
+    ("--start", lambda ll, en: f"{en[1]},{en[0]}", "did you mean E,N {e},{n}"),
+])
+def test_a_misread_point_is_refused_with_the_reading_that_fits(site_files, tmp_path, centre,
+                                                              flag, given, needle):
+    (lat, lon), (e, n) = centre
+    res = _run([site_files[0], "--budget", "400", flag, given((lat, lon), (e, n)),
+                "--iterations", 10, "-o", tmp_path / "p.geojson"])
+    assert res.exit_code == 2, res.output
+    lines = [ln for ln in res.output.strip().splitlines() if ln.startswith("error:")]
+    want = needle.format(lat=f"{lat:.10g}", lon=f"{lon:.10g}", e=f"{e:.10g}", n=f"{n:.10g}")
+    assert len(lines) == 1 and want in lines[0] and "outside the raster" in lines[0], res.output
+    assert "Traceback" not in res.output
+
+
+def test_a_point_read_right_is_not_second_guessed(site_files, tmp_path, centre):
+    (lat, lon), _ = centre
+    res = _run([site_files[0], "--vehicle", "bluerov2", "--budget", 400, "--planner", "templates",
+                "--launch", f"{lat},{lon}", "--iterations", 20, "--restarts", 1,
+                "-o", tmp_path / "p.geojson"])
+    assert res.exit_code == 0, res.output

@@ -93,6 +93,7 @@ from __future__ import annotations
 import math
 
 from ..base import Checks, Param, Planner, PlanResult, register
+from ..start import step_length_m
 from .rollouts import ALT_OFFSETS_DEG, CHAIN_HORIZON, sequential_rewards
 from .search import MAX_EXPAND_FAILURES, MCTSRun
 from .tree import SearchTree
@@ -112,19 +113,21 @@ class InfoMCTS(Planner):
                                        "[0, 1]", float, low=0.0),
         "eta": Param(0.9, "discount of the Patten backup: a node at depth tau counts eta**tau",
                      float, low=0.0, high=1.0, low_open=True),
-        "max_children": Param(5, "most children (actions) per node", int, low=1),
+        "max_children": Param(5, "most children (actions) per node", int, low=1, high=1000),
         "min_sibling_angle_deg": Param(20.0, "least heading difference between sibling "
                                              "actions (deg)", float, low=0.0, high=180.0,
                                        high_open=True),
-        "n_rollouts": Param(4, "rollouts per iteration", int, low=1),
+        "n_rollouts": Param(4, "rollouts per iteration", int, low=1, high=10_000),
         "aim_probability": Param(0.5, "probability that an action aims at an informative "
                                       "location", float, low=0.0, high=1.0),
-        "n_aim": Param(100, "locations compared when an expansion aims", int, low=1),
-        "n_aim_rollout": Param(10, "locations compared when a rollout step aims", int, low=1),
+        "n_aim": Param(100, "locations compared when an expansion aims", int, low=1,
+                       high=100_000),
+        "n_aim_rollout": Param(10, "locations compared when a rollout step aims", int, low=1,
+                               high=100_000),
         "aim_pool": Param(2000, "seeded pool of state-valid locations the aims are drawn from",
-                          int, low=1),
+                          int, low=1, high=1_000_000),
         "rollout_retries": Param(0, "obstacles a rollout may meet and try the alternative "
-                                    "headings at", int, low=0),
+                                    "headings at", int, low=0, high=1000),
         "reward_spacing_cells": Param(2.0, "spacing of the features that score legs, in cells",
                                       float, low=0.0, low_open=True),
         "min_step_fraction": Param(0.1, "shortest last step, as a fraction of the expansion "
@@ -139,3 +142,24 @@ class InfoMCTS(Planner):
 
     def _plan(self, problem, stop, rng) -> PlanResult:
         return MCTSRun(problem, self.params, rng).run(stop)
+
+    def memory_estimate(self, problem, iterations: int) -> float:
+        """The tree (:class:`.tree.SearchTree`: one node per iteration at most, each with its
+        leg's features every ``reward_spacing_cells``, its best rollout continuation, up to the
+        budget in expansions, and about a kilobyte of Python lists), one round of rollouts (the
+        random draws of every step of every rollout, each comparing ``n_aim_rollout`` pool
+        locations, and the features sampled along them for their rewards) and the aim pool."""
+        p = self.params
+        budget = float(problem.budget_m)
+        step = step_length_m(problem)
+        dim = int(problem.space.n_features_)
+        spacing = float(p["reward_spacing_cells"]) * float(problem.cell_size)
+        legs = math.ceil(budget / step) + 2
+        leg_feats = (math.ceil(step / spacing) + 1) * dim * 8.0 + 112
+        node = 1024.0 + leg_feats + legs * 16.0 + 112
+        k_max = legs + 2 * p["rollout_retries"]
+        draws = p["n_rollouts"] * k_max * (p["n_aim_rollout"] * 16.0 + 200)
+        samples = p["n_rollouts"] * (budget / spacing + legs) * (dim * 24.0 + 48)
+        path = legs * leg_feats * 2
+        pool = 8.0 * p["aim_pool"] * (6 + dim)
+        return node * (int(iterations) + 1) + draws + samples + path + pool
