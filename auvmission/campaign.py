@@ -2,7 +2,7 @@
 collected.
 
 A campaign plans its dives one after the other on one feature space. Dive k's
-:class:`~auvmission.problem.SurveyProblem` carries the features sampled along dives 1..k-1 (and
+:class:`~auvmission.planners.problem.SurveyProblem` carries the features sampled along dives 1..k-1 (and
 along any tracks flown before, ``prior``) as ``collected``: every planner's farthest-first
 reward (the aim pool) and its M_K terms start from them, so dive k goes where the earlier dives
 did not, and its metrics are those of the union of all the samples.
@@ -34,11 +34,11 @@ from pathlib import Path
 import numpy as np
 
 from . import formats
-from .errors import FeatureError, InputError, MissionFormatError, PlanningError
-from .heldout import summarise
-from .metrics import m_c, m_k, path_points
+from .core.errors import FeatureError, InputError, MissionFormatError, PlanningError
+from .featurespace.heldout import summarise
+from .featurespace.metrics import m_c, m_k, path_points
 from .pipeline import run_planner
-from .plan import SurveyPlan, is_survey_plan
+from .planners.plan import SurveyPlan, is_survey_plan
 
 #: Default weight of the habitat model's uncertainty in the objective (see the module notes).
 DEFAULT_UNCERTAINTY_WEIGHT = 2.0
@@ -396,7 +396,7 @@ def plan_campaign(base, n_dives: int, launches=None, candidates=None, recover=No
 def campaign_metrics(camp: Campaign, space, fits) -> list:
     """One row per state of the campaign (before it when there are prior tracks, then after
     each dive): in-sample M_K and M_C on ``space`` and held-out M_K and M_C (mean and std over
-    ``fits``, a fitted :class:`~auvmission.heldout.HeldOutFits`) of the union of every sample
+    ``fits``, a fitted :class:`~auvmission.featurespace.heldout.HeldOutFits`) of the union of every sample
     collected so far, with the metres flown and the samples."""
     rows = []
     start = 0 if len(camp.prior) else 1

@@ -1,5 +1,5 @@
 """The shared steps of ``plan``, ``export`` and ``evaluate``: bathymetry -> features -> space ->
-problem, and problem -> planner -> :class:`~auvmission.plan.SurveyPlan`.
+problem, and problem -> planner -> :class:`~auvmission.planners.plan.SurveyPlan`.
 
 ``build_problem`` reads the bathymetry (optionally cropped to an area), computes or loads the
 features, fits the feature space (seeded), loads the vehicle and validates the start.
@@ -16,20 +16,20 @@ from pathlib import Path
 import numpy as np
 from shapely.geometry import mapping
 
-from .bathymetry import Bathymetry
-from .errors import FeatureError, InputError
-from .features import encoded
-from .features.geometric import geometric_features
-from .features.raster import FeatureRaster
-from .field import check_field_on_raster, field_geometry, is_area_file, read_area
-from .geo import WGS84, crs_to_string, parse_crs, transform_xy
-from .bounds import MAX_PLAN_CELLS, check_endurance, check_site
-from .plan import SurveyPlan
+from .terrain.bathymetry import Bathymetry
+from .core.errors import FeatureError, InputError
+from .terrain.features import encoded
+from .terrain.features.geometric import geometric_features
+from .terrain.features.raster import FeatureRaster
+from .motion.field import check_field_on_raster, field_geometry, is_area_file, read_area
+from .core.geo import WGS84, crs_to_string, parse_crs, transform_xy
+from .core.bounds import MAX_PLAN_CELLS, check_endurance, check_site
+from .planners.plan import SurveyPlan
 from .planners import Termination, default_iterations, get_planner, plan_multistart
-from .problem import SurveyProblem
-from .space import FeatureSpace
-from .synthetic import read_habitat
-from .vehicle import VehicleProfile, load_vehicle
+from .planners.problem import SurveyProblem
+from .featurespace.space import FeatureSpace
+from .terrain.synthetic import read_habitat
+from .vehicle.profile import VehicleProfile, load_vehicle
 
 
 def cache_dir() -> Path:
@@ -272,10 +272,10 @@ def _area_for_crop(area):
 def build_problem(bathy_path, vehicle, budget_m, features=None, area=None, values="auto",
                   crs=None, start=None, start_latlon=None, expansion_m=None, habitat=None,
                   seed: int = 0, launch=None, recover=None, recover_radius_m=None, avoid=None,
-                  avoid_buffer_m=None):
-    """Everything up to the planner: a validated :class:`~auvmission.problem.SurveyProblem`.
+                  avoid_buffer_m=None, band=None):
+    """Everything up to the planner: a validated :class:`~auvmission.planners.problem.SurveyProblem`.
 
-    ``bathy_path``: a raster path or a :class:`~auvmission.bathymetry.Bathymetry`.
+    ``bathy_path``: a raster path or a :class:`~auvmission.terrain.bathymetry.Bathymetry`.
     ``vehicle``: a profile name, a TOML path or a VehicleProfile. ``features``: None or
     "geometric" (computed), "encoded" (an autoencoder trained on this site, seeded), a feature
     raster path, or a FeatureRaster. ``launch``: where the dive starts, ``"LAT,LON"`` or
@@ -286,7 +286,7 @@ def build_problem(bathy_path, vehicle, budget_m, features=None, area=None, value
     QGroundControl .plan's inclusion fence) is also the operating area. ``avoid``: no-go zone
     files (GeoJSON polygons, or a .plan's exclusion fence), kept ``avoid_buffer_m`` clear
     (default: the vehicle's ``zone_buffer_m``). ``habitat``: a label GeoTIFF or an int array on
-    the grid (enables M_H).
+    the grid (enables M_H). ``band``: the band of a raster of several bands (``--band``).
     """
 
     try:
@@ -304,14 +304,14 @@ def build_problem(bathy_path, vehicle, budget_m, features=None, area=None, value
             raise InputError(f"--expansion {expansion_m:g}: must be a positive distance in metres")
     prof = vehicle if isinstance(vehicle, VehicleProfile) else load_vehicle(vehicle)
     # The sizes that grow with the input are checked before anything is sized by them
-    # (auvmission.bounds): the budget against the vehicle, the raster window before it is read,
+    # (auvmission.core.bounds): the budget against the vehicle, the raster window before it is read,
     # the budget against the site as soon as the raster is.
     check_endurance(budget_m, prof)
     if isinstance(bathy_path, Bathymetry):
         bathy = bathy_path
     else:
         bathy = Bathymetry.open(bathy_path, values=values, crs=crs, area=_area_for_crop(area),
-                                max_cells=MAX_PLAN_CELLS)
+                                max_cells=MAX_PLAN_CELLS, band=band)
     check_site(budget_m, bathy)
     xy = None
     if start is not None:
@@ -426,6 +426,7 @@ def run_planner(problem, name: str, iterations=None, time_limit=None, restarts: 
         bathymetry_path=str(Path(b.source).resolve()) if getattr(b, "source", None) else None,
         bathymetry_values=getattr(b, "values", None),
         bathymetry_crs=getattr(b, "given_crs", None),
+        bathymetry_band=getattr(b, "band", None),
         warnings=list(getattr(problem, "warnings", [])),
         leg_kinds=result.leg_kinds,
         launch=None if problem.start is None else [float(v) for v in problem.start],

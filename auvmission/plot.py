@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import FeatureError, InputError
-from .geo import parse_crs
-from .io import atomic_path
-from .metrics import path_points
-from .reward import farthest_first
+from .core.errors import FeatureError, InputError
+from .core.geo import parse_crs
+from .core.io import atomic_path
+from .featurespace.metrics import path_points
+from .featurespace.reward import farthest_first
 
 
 def _plt():

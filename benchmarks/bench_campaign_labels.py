@@ -1,6 +1,6 @@
 """Does a habitat model from dive 1's labelled images make dive 2 more useful?
 
-On synthetic sites with known habitat (``auvmission.synthetic.make_site``), for each seed:
+On synthetic sites with known habitat (``auvmission.terrain.synthetic.make_site``), for each seed:
 
 1. dive 1 is planned (the informative start), and its image positions (the samples along it, at
    the problem's sample spacing) are labelled with the true habitat;
@@ -32,9 +32,9 @@ sys.path.insert(0, str(ROOT))
 
 from auvmission.campaign import (DEFAULT_UNCERTAINTY_WEIGHT, HabitatModel,  # noqa: E402
                                  plan_campaign, uncertainty_weights)
-from auvmission.metrics import path_points  # noqa: E402
+from auvmission.featurespace.metrics import path_points  # noqa: E402
 from auvmission.pipeline import build_problem  # noqa: E402
-from auvmission.synthetic import make_site  # noqa: E402
+from auvmission.terrain.synthetic import make_site  # noqa: E402
 
 
 def positions(problem, path):
@@ -118,7 +118,7 @@ def main(argv=None):
           f"{wi.mean():.4f} ± {wi.std(ddof=1):.4f}; better on {summary['seeds_better']} of "
           f"{a.seeds} seeds")
     rec = {"settings": {k: v for k, v in vars(a).items() if k != "output"},
-           "site": "auvmission.synthetic.make_site(seed=s), 200 x 200 cells of 5 m",
+           "site": "auvmission.terrain.synthetic.make_site(seed=s), 200 x 200 cells of 5 m",
            "classifier": "RandomForestClassifier(n_estimators=100, min_samples_leaf=2)",
            "rows": rows, "summary": summary, "wall_s": time.perf_counter() - t0}
     Path(a.output).write_text(json.dumps(rec, indent=1) + "\n")

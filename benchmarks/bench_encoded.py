@@ -2,8 +2,8 @@
 
 Trains the default network briefly on the Duxbury Hull 5 m raster (1125 x 661 cells) to get
 realistic weights (the training time is reported too), then times
-:func:`auvmission.features.encoded.encoded_features` (one fully convolutional pass in row strips)
-and :func:`auvmission.features.encoded.encoded_features_patchwise` (4096-patch batches), median of
+:func:`auvmission.terrain.features.encoded.encoded_features` (one fully convolutional pass in row strips)
+and :func:`auvmission.terrain.features.encoded.encoded_features_patchwise` (4096-patch batches), median of
 several runs, checks that they agree, and writes ``benchmarks/results/encoded.json``. Goal: the
 default network encodes the whole sample in under 60 s on a 2-core CPU.
 
@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from auvmission.bathymetry import Bathymetry
-from auvmission.features.encoded import (encoded_features, encoded_features_patchwise, get_config,
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.terrain.features.encoded import (encoded_features, encoded_features_patchwise, get_config,
                                          train)
 
 ROOT = Path(__file__).resolve().parent.parent

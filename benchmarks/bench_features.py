@@ -5,11 +5,11 @@ seamless because each copy is mirrored), then times, median of ``--repeats`` run
 rotation (one run of each job per round, so a change of load touches all of them alike), after
 one warm-up run of each:
 
-* ``arrays``: :func:`auvmission.features.geometric.geometric_arrays` on the depth grid in memory
+* ``arrays``: :func:`auvmission.terrain.features.geometric.geometric_arrays` on the depth grid in memory
   (all five bands);
-* ``tiled_file``: :func:`~auvmission.features.geometric.write_geometric_tiled`, file to file
+* ``tiled_file``: :func:`~auvmission.terrain.features.geometric.write_geometric_tiled`, file to file
   (scan, tiled read with halo, compute, deflate-compressed 5-band GeoTIFF), with the compiled
-  passes of :mod:`auvmission.features.compiled` (the path wherever numba is loaded: ``plan``,
+  passes of :mod:`auvmission.terrain.features.compiled` (the path wherever numba is loaded: ``plan``,
   ``evaluate``, ``campaign``, and any raster of ``compiled.MIN_CELLS`` cells or more);
 * ``tiled_file_numpy``: the same with the numpy passes (where numba is not installed, and what
   ``auvmission features`` runs on a raster too small to repay loading numba; ``default_path``
@@ -49,8 +49,8 @@ from pathlib import Path
 import numpy as np
 import rasterio
 
-from auvmission.features import compiled
-from auvmission.features.geometric import geometric_arrays, write_geometric_tiled
+from auvmission.terrain.features import compiled
+from auvmission.terrain.features.geometric import geometric_arrays, write_geometric_tiled
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLE = ROOT / "samples" / "duxbury_hull_5m.tif"

@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
 from _common import sample_path  # noqa: E402
 
-from auvmission.bathymetry import Bathymetry  # noqa: E402
+from auvmission.terrain.bathymetry import Bathymetry  # noqa: E402
 from auvmission.pipeline import build_problem, parse_point  # noqa: E402
 from auvmission.planners import Termination, get_planner  # noqa: E402
 

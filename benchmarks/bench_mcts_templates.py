@@ -20,13 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
-from auvmission.bathymetry import Bathymetry
-from auvmission.features.geometric import geometric_features
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.terrain.features.geometric import geometric_features
 from auvmission.planners.base import Termination, get_planner
 from auvmission.planners.transects import random_transects
-from auvmission.problem import SurveyProblem
-from auvmission.space import FeatureSpace
-from auvmission.vehicle import load_vehicle
+from auvmission.planners.problem import SurveyProblem
+from auvmission.featurespace.space import FeatureSpace
+from auvmission.vehicle.profile import load_vehicle
 
 ROOT = Path(__file__).resolve().parent.parent
 CANDIDATES = (ROOT / "samples" / "duxbury_hull_5m.tif",

@@ -1,10 +1,10 @@
 """Brute force vs k-d tree for the farthest-first reward (min distance to a collected set).
 
-Times :func:`auvmission.reward.nearest_brute` and :func:`auvmission.reward.nearest_kdtree` (tree
+Times :func:`auvmission.featurespace.reward.nearest_brute` and :func:`auvmission.featurespace.reward.nearest_kdtree` (tree
 build included, one worker) over dimensions, candidate and collected-set sizes, on standard
 normal data (whitened features are zero-mean, unit-covariance), median of several runs, and writes
 ``benchmarks/results/reward.json``. The crossover it finds is encoded in
-``auvmission.reward.use_kdtree``.
+``auvmission.featurespace.reward.use_kdtree``.
 
     python benchmarks/bench_reward.py [--quick]
 """
@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from auvmission.reward import nearest_brute, nearest_kdtree, use_kdtree
+from auvmission.featurespace.reward import nearest_brute, nearest_kdtree, use_kdtree
 
 DIMS = (2, 5, 8, 12, 17, 24, 32)
 CANDIDATES = (100, 1_000, 10_000)

@@ -100,11 +100,11 @@ def main(argv=None):
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "validate.json"))
     args = ap.parse_args(argv)
 
-    from auvmission.bathymetry import Bathymetry
-    from auvmission.mission import Mission
-    from auvmission.plan import SurveyPlan
-    from auvmission.validate import validate
-    from auvmission.vehicle import load_vehicle
+    from auvmission.terrain.bathymetry import Bathymetry
+    from auvmission.mission.model import Mission
+    from auvmission.planners.plan import SurveyPlan
+    from auvmission.predive.validate import validate
+    from auvmission.vehicle.profile import load_vehicle
 
     sample = sample_path(args.sample)
     t0 = time.perf_counter()

@@ -2,7 +2,7 @@
 
     python samples/make_synthetic.py [--seed 0] [--rows 200] [--cols 200] [--overwrite]
 
-The files are deterministic for a given seed and size (see ``auvmission/synthetic.py``).
+The files are deterministic for a given seed and size (see ``auvmission/terrain/synthetic.py``).
 """
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from auvmission.io import check_output
-from auvmission.synthetic import make_site
+from auvmission.core.io import check_output
+from auvmission.terrain.synthetic import make_site
 
 HERE = Path(__file__).resolve().parent
 

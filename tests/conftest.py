@@ -11,7 +11,7 @@ SAMPLE = ROOT / "samples" / "duxbury_hull_5m.tif"
 @pytest.fixture(scope="module")
 def sparus():
     """The shipped Sparus II profile."""
-    from auvmission.vehicle import load_vehicle
+    from auvmission.vehicle.profile import load_vehicle
 
     return load_vehicle("sparus2")
 
@@ -19,7 +19,7 @@ def sparus():
 @pytest.fixture(scope="module")
 def rov():
     """The shipped BlueROV2 profile."""
-    from auvmission.vehicle import load_vehicle
+    from auvmission.vehicle.profile import load_vehicle
 
     return load_vehicle("bluerov2")
 
@@ -28,7 +28,7 @@ def rov():
 def rov_camera():
     """The shipped BlueROV2 profile for ArduSub built with the camera library (the mission
     triggers the camera by distance)."""
-    from auvmission.vehicle import load_vehicle
+    from auvmission.vehicle.profile import load_vehicle
 
     return load_vehicle("bluerov2-camera")
 
@@ -46,9 +46,9 @@ def export_bluerov2_dive(crop_path, folder, *extra):
     import numpy as np
     from click.testing import CliRunner
 
-    from auvmission.bathymetry import Bathymetry
+    from auvmission.terrain.bathymetry import Bathymetry
     from auvmission.cli.main import cli
-    from auvmission.plan import SurveyPlan
+    from auvmission.planners.plan import SurveyPlan
 
     b = Bathymetry.open(crop_path)
     x0, y0, _, _ = b.bounds

@@ -6,8 +6,8 @@ import rasterio
 from affine import Affine
 from rasterio.warp import Resampling, calculate_default_transform, reproject
 
-from auvmission.bathymetry import Bathymetry
-from auvmission.errors import BathymetryError, InputError
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.core.errors import BathymetryError, InputError
 
 
 def _write(path, arr, transform, crs="EPSG:32619", nodata=None):
@@ -192,7 +192,7 @@ def test_save_roundtrip(tmp_path, crop_path):
     out = b.save(tmp_path / "o.tif")
     c = Bathymetry.open(out)
     assert np.allclose(c.depth, b.depth, atol=1e-4)
-    from auvmission.errors import OutputExistsError
+    from auvmission.core.errors import OutputExistsError
 
     with pytest.raises(OutputExistsError):
         b.save(out)

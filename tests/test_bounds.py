@@ -1,4 +1,4 @@
-"""The bounds on every size that grows with the input (:mod:`auvmission.bounds`): the budget
+"""The bounds on every size that grows with the input (:mod:`auvmission.core.bounds`): the budget
 against the vehicle and the site, legs, iterations, restarts, planner parameters, the raster
 window and the drift-band masks. Each refusal is one line with the numbers and the fix, made
 before anything is sized by it; the worst cases run as the real command, in a subprocess under a
@@ -15,16 +15,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auvmission import bounds
-from auvmission.bathymetry import Bathymetry
-from auvmission.constraints import Constraints
-from auvmission.errors import InputError, PlanningError
-from auvmission.features.geometric import geometric_features
+from auvmission.core import bounds
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.motion.constraints import Constraints
+from auvmission.core.errors import InputError, PlanningError
+from auvmission.terrain.features.geometric import geometric_features
 from auvmission.planners import templates
 from auvmission.planners.base import Termination, get_planner, plan_multistart
-from auvmission.problem import SurveyProblem
-from auvmission.space import FeatureSpace
-from auvmission.vehicle import load_vehicle
+from auvmission.planners.problem import SurveyProblem
+from auvmission.featurespace.space import FeatureSpace
+from auvmission.vehicle.profile import load_vehicle
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLE = ROOT / "samples" / "duxbury_hull_5m.tif"
@@ -63,9 +63,13 @@ def test_a_budget_beyond_the_vehicles_endurance_is_refused_with_the_numbers():
     with pytest.raises(InputError) as err:
         bounds.check_endurance(30000.0, v)
     msg = str(err.value)
-    assert "usable endurance of 23040 m" in msg and "20 % reserve" in msg
-    assert "--budget 23040 or less" in msg
-    bounds.check_endurance(v.usable_endurance_m, v)  # the whole usable endurance is allowed
+    # 1400 Wh less the 20 % reserve at 130 + 45 W, and the payload's 20 W: 5.74 h at 1 m/s
+    assert "usable endurance of 20677 m" in msg and "20 % reserve" in msg
+    assert "the payload's 20 W while imaging" in msg and "--budget 20676 or less" in msg
+    assert v.plannable_length_m == pytest.approx(1400 * 0.8 * 3600 / 195)
+    bounds.check_endurance(v.plannable_length_m, v)  # the whole plannable length is allowed
+    with pytest.raises(InputError):
+        bounds.check_endurance(v.usable_endurance_m, v)  # not the cruise draw's endurance
 
 
 def test_a_budget_beyond_the_site_is_refused(parts):
@@ -193,7 +197,7 @@ def assert_refused(res, fragment):
 def test_a_huge_budget_is_refused_under_a_memory_limit(tmp_path, planner):
     res = run_limited("plan", SAMPLE, "--planner", planner, "--iterations", 200, "--restarts", 1,
                       "--budget", "1e7", "-o", tmp_path / "out.geojson")
-    assert_refused(res, "usable endurance of 23040 m")
+    assert_refused(res, "usable endurance of 20677 m")
     assert not (tmp_path / "out.geojson").exists()
 
 

@@ -10,10 +10,10 @@ import affine
 import numpy as np
 import pytest
 
-from auvmission.bathymetry import Bathymetry
-from auvmission.constraints import REASONS, Constraints, angle_diff, heading_of
-from auvmission.errors import InputError
-from auvmission.vehicle import load_vehicle
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.motion.constraints import REASONS, Constraints, angle_diff, heading_of
+from auvmission.core.errors import InputError
+from auvmission.vehicle.profile import load_vehicle
 
 CELL = 10.0
 ROWS, COLS = 40, 70
@@ -86,7 +86,7 @@ def test_ridge_rise_15_rejected_25_accepted(site):
     east = ((150.0, Y_MID), (550.0, Y_MID))
     c15 = Constraints(site, vehicle(max_rise_pct=15.0))
     assert not c15.motion_valid(*east)
-    assert c15.rejections == Counter({"rise": 1})
+    assert c15.rejections == Counter({"rise_too_steep": 1})
     c25 = Constraints(site, vehicle(max_rise_pct=25.0))
     assert c25.motion_valid(*east)
     assert not c25.rejections
@@ -99,7 +99,7 @@ def test_ridge_descent(site):
     west = ((550.0, Y_MID), (150.0, Y_MID))  # rises 10 %, then descends 20 %
     c = Constraints(site, vehicle(max_rise_pct=15.0, max_descent_pct=15.0))
     assert not c.motion_valid(*west)
-    assert c.rejections == Counter({"descent": 1})
+    assert c.rejections == Counter({"descent_too_steep": 1})
     assert Constraints(site, vehicle(max_rise_pct=15.0, max_descent_pct=25.0)).motion_valid(*west)
 
 
@@ -119,7 +119,10 @@ def test_state_reasons(site):
         [-50.0, Y_MID],  # off the raster
         [2.0, Y_MID],  # on the raster but outside the grid of centres: no bilinear depth
     ])
-    assert c.state_reasons(pts) == [None, "no_bathymetry", "too_shallow", "too_deep", "outside_area", "no_bathymetry"]
+    # off the raster the seafloor is unknown (the validator's rule and words: "outside the
+    # raster or nodata"); outside_operating_area is for an area mask or the operating area
+    assert c.state_reasons(pts) == [None, "seafloor_unknown", "shallower_than_operating",
+                                    "depth_beyond_rating", "seafloor_unknown", "seafloor_unknown"]
     assert c.state_valid(pts).tolist() == [True, False, False, False, False, False]
     assert not c.rejections  # states are not counted, legs are
 
@@ -132,11 +135,11 @@ def test_leg_into_land_and_nodata(site):
     assert not c.motion_valid((100.0, Y_MID), (100.0, 370.0))  # ends on land
     assert not c.motion_valid((50.0, 175.0), (600.0, 175.0))  # crosses the hole
     assert c.motion_valid((50.0, 120.0), (600.0, 120.0))  # passes south of it
-    assert c.rejections == Counter({"no_bathymetry": 2})
+    assert c.rejections == Counter({"seafloor_unknown": 2})
     ok, reasons = c.motion_valid_many((100.0, Y_MID), [(100.0, 370.0), (100.0, 280.0), (100.0, 150.0)],
                                       return_reasons=True)
     assert ok.tolist() == [False, False, True]
-    assert reasons == ["no_bathymetry", "too_shallow", None]
+    assert reasons == ["seafloor_unknown", "shallower_than_operating", None]
 
 
 def test_too_shallow_and_too_deep(site):
@@ -144,7 +147,7 @@ def test_too_shallow_and_too_deep(site):
     c = Constraints(site, vehicle(**steep))
     assert not c.motion_valid((100.0, Y_MID), (100.0, 285.0))  # ends on the shelf
     assert not c.motion_valid((650.0, Y_MID), (650.0, 285.0))  # ends over the deep hole
-    assert c.rejections == Counter({"too_shallow": 1, "too_deep": 1})
+    assert c.rejections == Counter({"shallower_than_operating": 1, "depth_beyond_rating": 1})
     deeper = Constraints(site, vehicle(max_depth_m=200.0, **steep))
     assert deeper.motion_valid((650.0, Y_MID), (650.0, 285.0))
 
@@ -155,7 +158,7 @@ def test_shallow_in_the_middle_of_a_leg():
     c = Constraints(grid(depth), vehicle(max_rise_pct=1000.0, max_descent_pct=1000.0))
     assert c.state_valid([(100.0, 200.0), (600.0, 200.0)]).all()
     assert not c.motion_valid((100.0, 200.0), (600.0, 200.0))
-    assert c.rejections == Counter({"too_shallow": 1})
+    assert c.rejections == Counter({"shallower_than_operating": 1})
 
 
 def test_area_mask(site):
@@ -164,7 +167,7 @@ def test_area_mask(site):
     c = Constraints(site, vehicle(max_rise_pct=50.0), area_mask=mask)
     assert c.motion_valid((100.0, 150.0), (300.0, 150.0))
     assert not c.motion_valid((100.0, 150.0), (400.0, 150.0))
-    assert c.rejections == Counter({"outside_area": 1})
+    assert c.rejections == Counter({"outside_operating_area": 1})
     with pytest.raises(InputError, match="shape"):
         Constraints(site, vehicle(), area_mask=np.ones((3, 3), bool))
 
@@ -205,7 +208,7 @@ def test_end_checked_first(site):
     # the leg is too long AND ends on land: the end is what is reported
     c = Constraints(site, vehicle(max_leg_length_m=50.0))
     assert not c.motion_valid((100.0, Y_MID), (100.0, 370.0))
-    assert c.rejections == Counter({"no_bathymetry": 1})
+    assert c.rejections == Counter({"seafloor_unknown": 1})
 
 
 def test_path_valid_carries_heading():
@@ -221,7 +224,7 @@ def test_path_valid_carries_heading():
     ok, failures = c.path_valid([(100.0, 100.0), (100.0, 300.0), (100.0, 300.0), (120.0, 300.0)])
     assert failures == [(2, "turn")]
     assert c.path_valid([(100.0, 100.0)]) == (True, [])
-    assert c.path_valid([(-100.0, 100.0)]) == (False, [(0, "outside_area")])
+    assert c.path_valid([(-100.0, 100.0)]) == (False, [(0, "seafloor_unknown")])
     assert not c.rejections  # path checks are reports, not counted
 
 
@@ -318,9 +321,10 @@ def test_rejections_counted_by_reason(site):
     ok = c.motion_valid_many(p0, ends, heading_in=heading)
     assert ok.tolist() == [False, False, False, False, False, False, True]
     assert c.rejections == Counter(
-        {"rise": 1, "no_bathymetry": 1, "too_shallow": 1, "turn": 1, "outside_area": 1, "leg_too_long": 1}
+        {"rise_too_steep": 1, "seafloor_unknown": 2, "shallower_than_operating": 1, "turn": 1,
+         "leg_too_long": 1}
     )
-    assert c.rejection_summary().startswith(("rise", "no_bathymetry", "too_shallow", "turn", "outside_area"))
+    assert c.rejection_summary().startswith("seafloor_unknown 2")
     c.reset_rejections()
     assert c.rejection_summary() == "none"
 
@@ -336,3 +340,31 @@ def test_legs_valid_equals_one_leg_checks():
     got, why = c.legs_valid(p0s, p1s, heading_in=hs, return_reasons=True)
     want = [c.leg_reason(a, e, None if np.isnan(h) else h, count=False) for a, e, h in zip(p0s, p1s, hs)]
     assert why == want and got.tolist() == [w is None for w in want]
+
+
+@pytest.mark.parametrize("turn_deg", [-120.0, -35.0, 20.0, 90.0])
+def test_the_planners_turn_arc_is_the_one_the_validator_flies(turn_deg):
+    """The arc the planners check at the start of a leg is the replay's arc, point for point."""
+    import math
+
+    from auvmission.motion.constraints import turn_arc_samples
+    from auvmission.predive import validate as V
+
+    r, tol = 6.0, 50.0
+    corner = np.array([100.0, 200.0])
+    h_in = math.radians(30.0)
+    h_out = h_in + math.radians(turn_deg)
+    a = corner - 60.0 * np.array([math.sin(h_in), math.cos(h_in)])
+    b = corner + 60.0 * np.array([math.sin(h_out), math.cos(h_out)])
+    x, y, total, n, _ = turn_arc_samples(corner[None, :], b[None, :], np.array([h_in]), r, 0.0,
+                                         0.01)
+    xy = np.array([a, corner, b])
+    pieces, _, findings = V._track(xy, r, [tol] * 3, ["survey"] * 3, None, None)
+    assert not findings
+    arc = [p for p in pieces if p[0] == "arc"][0]
+    _, centre, radius, a0, da, _ = arc
+    assert total[0] == pytest.approx(radius * abs(da), rel=1e-9)
+    ang = a0 + np.linspace(0.0, 1.0, int(n[0])) * da
+    ref = np.column_stack([centre[0] + radius * np.cos(ang), centre[1] + radius * np.sin(ang)])
+    got = np.column_stack([x[0, :int(n[0])], y[0, :int(n[0])]])
+    assert np.abs(got - ref).max() < 1e-6

@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 from affine import Affine
 
-from auvmission.bathymetry import Bathymetry
-from auvmission.errors import ValidationFailed
-from auvmission.export import export_plan
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.core.errors import ValidationFailed
+from auvmission.predive.export import export_plan
 from auvmission.formats.mavlink import plan_recovery_point
-from auvmission.geo import to_lonlat
-from auvmission.mission import Mission
-from auvmission.plan import SurveyPlan
-from auvmission.validate import validate
+from auvmission.core.geo import to_lonlat
+from auvmission.mission.model import Mission
+from auvmission.planners.plan import SurveyPlan
+from auvmission.predive.validate import validate
 
 CELL = 5.0
 X0, Y0 = 358000.0, 4680000.0

@@ -10,10 +10,10 @@ import pytest
 from matplotlib.image import imread
 
 from auvmission import evaluate as ev
-from auvmission.errors import InputError, OutputExistsError
+from auvmission.core.errors import InputError, OutputExistsError
 from auvmission.pipeline import build_problem
 from auvmission.planners import base
-from auvmission.synthetic import make_site
+from auvmission.terrain.synthetic import make_site
 
 BUDGET_M = 400.0
 PLANNERS = ["rrt", "mcts"]

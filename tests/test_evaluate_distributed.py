@@ -13,11 +13,11 @@ import pytest
 distributed = pytest.importorskip("distributed")
 
 from auvmission import evaluate as ev  # noqa: E402
-from auvmission.errors import InputError, MissingDependencyError, SchedulerError  # noqa: E402
+from auvmission.core.errors import InputError, MissingDependencyError, SchedulerError  # noqa: E402
 from auvmission.evaluate.journal import Journal  # noqa: E402
 from auvmission.evaluate.schedulers import DaskScheduler  # noqa: E402
 from auvmission.planners import base  # noqa: E402
-from auvmission.synthetic import make_site  # noqa: E402
+from auvmission.terrain.synthetic import make_site  # noqa: E402
 
 BUDGET_M = 400.0
 FAST = dict(runs=2, iterations=20, restarts=1, n_transects=5, seed=5, progress=False)
@@ -130,7 +130,7 @@ def register(client, monkeypatch, kind, marker=None):
 
 
 def test_dask_gives_the_local_results_bit_for_bit(problem, address):
-    from auvmission.heldout import held_out_fits
+    from auvmission.featurespace.heldout import held_out_fits
 
     planners = ["rrt", "templates", "mcts"]
     fits = held_out_fits(problem, seed=FAST["seed"])  # fitted here once, scoring both

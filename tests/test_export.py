@@ -10,15 +10,15 @@ from lxml import etree
 from pymavlink import mavwp
 
 from auvmission import formats
-from auvmission.errors import OutputExistsError, ValidationFailed
-from auvmission.export import export_plan
+from auvmission.core.errors import OutputExistsError, ValidationFailed
+from auvmission.predive.export import export_plan
 from auvmission.pipeline import build_problem, run_planner
 from auvmission.planners import planner_names
-from auvmission.plan import SurveyPlan
-from auvmission.synthetic import make_site
-from auvmission.mission import Mission
-from auvmission.validate import validate, validate_file
-from auvmission.vehicle import load_vehicle
+from auvmission.planners.plan import SurveyPlan
+from auvmission.terrain.synthetic import make_site
+from auvmission.mission.model import Mission
+from auvmission.predive.validate import validate, validate_file
+from auvmission.vehicle.profile import load_vehicle
 
 ITER = {"rrt": 250, "mcts": 30, "templates": 60, "transect": 1, "tsp": 30}
 TARGETS = {"sparus2": ["dive.xml"], "bluerov2": ["dive.waypoints", "dive.plan"],

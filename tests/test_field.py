@@ -13,13 +13,13 @@ import shapely
 from affine import Affine
 from shapely.geometry import Polygon
 
-from auvmission.bathymetry import Bathymetry
-from auvmission.constraints import Constraints
-from auvmission.corridor import Corridor, exact_extremes
-from auvmission.errors import InputError
-from auvmission.field import Drift, FieldGeometry, Zone, drift_corridor, read_area, read_zones
-from auvmission.geo import parse_crs, to_lonlat
-from auvmission.vehicle import load_vehicle
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.motion.constraints import Constraints
+from auvmission.motion.corridor import Corridor, exact_extremes
+from auvmission.core.errors import InputError
+from auvmission.motion.field import Drift, FieldGeometry, Zone, drift_corridor, read_area, read_zones
+from auvmission.core.geo import parse_crs, to_lonlat
+from auvmission.vehicle.profile import load_vehicle
 
 CRS = parse_crs("EPSG:32619")
 X0, Y0 = 358000.0, 4679000.0
@@ -155,7 +155,7 @@ def test_a_leg_that_clips_a_zone_corner_between_samples_is_refused(flat):
     p0, p1 = np.array([X0 + 200, Y0 + 250]), np.array([X0 + 300, Y0 + 250])
     assert c.leg_reason(p0, p1, count=False) is None  # 0.4 m clear
     p1b = p1 + [0, 0.8]  # now the leg passes through the corner
-    assert c.leg_reason(p0, p1b, count=False) == "in_no_go_zone"
+    assert c.leg_reason(p0, p1b, count=False) == "inside_no_go_zone"
     ok = c.legs_valid(np.array([p0, p0]), np.array([p1, p1b]), count=False)
     assert ok.tolist() == [True, False]
 
@@ -202,7 +202,7 @@ def test_constraints_keep_the_corridor_clear_of_unknown_seafloor(rough):
     near = hole + [30.0, 0.0]
     assert c.state_valid(near[None, :], along_m=0.0)[0]  # 5 m of uncertainty at launch: fine
     # after 2500 m the radius is 30 m, the hole 30 m away: not safe
-    assert c.state_reasons(near[None, :], along_m=2500.0)[0] == "drift"
+    assert c.state_reasons(near[None, :], along_m=2500.0)[0] == "unsafe_within_drift"
     assert Constraints(rough, exact_nav(v)).state_valid(near[None, :], along_m=2500.0)[0]
 
 
@@ -223,7 +223,7 @@ def small():
 
 
 def test_zones_on_the_raster_give_no_warning(small, tmp_path):
-    from auvmission.field import check_field_on_raster, field_geometry
+    from auvmission.motion.field import check_field_on_raster, field_geometry
 
     on = write_geojson(tmp_path / "on.geojson", [square(100, 100, 50)], ["moorings"])
     # just off the edge, but its buffer reaches onto the raster: it still keeps the plan clear
@@ -234,7 +234,7 @@ def test_zones_on_the_raster_give_no_warning(small, tmp_path):
 
 
 def test_a_zone_off_the_raster_is_named_with_its_distance_and_the_swap(small, tmp_path):
-    from auvmission.field import check_field_on_raster, field_geometry
+    from auvmission.motion.field import check_field_on_raster, field_geometry
 
     swapped = swapped_geojson(tmp_path / "swapped.geojson", [square(100, 100, 50)],
                               ["moorings"])
@@ -252,7 +252,7 @@ def test_a_zone_off_the_raster_is_named_with_its_distance_and_the_swap(small, tm
 
 
 def test_an_area_off_the_raster_is_refused(small, tmp_path):
-    from auvmission.field import check_field_on_raster, field_geometry
+    from auvmission.motion.field import check_field_on_raster, field_geometry
 
     area = swapped_geojson(tmp_path / "area.geojson", [square(0, 0, 400)], ["area"])
     fg = field_geometry(CRS, area=area)

@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from auvmission.errors import InputError
-from auvmission.heldout import HeldOutFits, held_out_fits, held_out_seeds, summarise
-from auvmission.metrics import m_c, m_k, path_points
+from auvmission.core.errors import InputError
+from auvmission.featurespace.heldout import HeldOutFits, held_out_fits, held_out_seeds, summarise
+from auvmission.featurespace.metrics import m_c, m_k, path_points
 from auvmission.pipeline import build_problem
 from auvmission.planners import Termination, get_planner
 from auvmission.planners.transects import random_transects
-from auvmission.space import FeatureSpace
-from auvmission.synthetic import make_site
+from auvmission.featurespace.space import FeatureSpace
+from auvmission.terrain.synthetic import make_site
 
 
 @pytest.fixture(scope="module")

@@ -128,3 +128,62 @@ def test_light_commands_do_not_load_the_compiled_kernels(tmp_path):
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "dive.waypoints").exists()
     assert out.stdout.strip() == "False"
+
+
+#: The package's layers, lowest first: a module imports only from its own layer and the layers
+#: below it. Each layer lists module-name prefixes (relative to ``auvmission``); a module belongs
+#: to the layer of its longest matching prefix. The folders read in the order the data flows;
+#: two low parts of folders sit below the rest of their folder because the mission model and
+#: the formats need them: the payload and the energy of ``vehicle/`` (the profile above, as it
+#: names the formats a vehicle loads) and the leg geometry of ``motion/`` (legs, turns, the drift
+#: corridor, the field geometry; the checks above, as they read the profile).
+LAYERS = (
+    ("", "core", "limits"),  # "": the package's __init__ (its version)
+    ("vehicle.payload", "vehicle.energy"),
+    ("motion.legs", "motion.turns", "motion.corridor", "motion.field"),
+    ("mission",),
+    ("formats",),
+    ("vehicle",),
+    ("motion",),
+    ("terrain",),
+    ("featurespace",),
+    ("plot",),
+    ("predive",),
+    ("planners",),
+    ("pipeline", "campaign"),
+    ("link",),
+    ("evaluate",),
+    ("cli", "__main__"),
+)
+
+
+def _layer(module: str) -> int:
+    name = module.removeprefix("auvmission").removeprefix(".")
+    best, where = -1, None
+    for i, prefixes in enumerate(LAYERS):
+        for p in prefixes:
+            if (name == p or (p and name.startswith(p + "."))) and len(p) > best:
+                best, where = len(p), i
+    assert where is not None, f"{module} is in no layer of LAYERS; add it"
+    return where
+
+
+def test_no_import_points_up_the_layers():
+    """Every module imports only from its own layer or those below it (:data:`LAYERS`)."""
+    up = []
+    for m in sorted(MODULES):
+        for t in sorted(_imports(m)[0] - {m}):
+            if _layer(t) > _layer(m):
+                up.append(f"{m} (layer {_layer(m)}) imports {t} (layer {_layer(t)})")
+    assert up == [], "\n".join(up)
+
+
+def test_the_packages_top_is_a_dozen_entries():
+    """The folders a newcomer reads first: the package's top holds its subpackages and a few
+    modules, not the modules that belong in them."""
+    top = sorted(p.name for p in PKG.iterdir()
+                 if not p.name.startswith((".", "_")) and p.name != "py.typed"
+                 and (p.suffix == ".py" or (p / "__init__.py").exists()))
+    assert len(top) <= 16, top
+    every_layer_used = {_layer(m) for m in MODULES}
+    assert every_layer_used == set(range(len(LAYERS))), "a layer of LAYERS holds no module"

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from auvmission import kernels
+from auvmission.motion import kernels
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -5,11 +5,11 @@ import pytest
 from affine import Affine
 from scipy.spatial.distance import mahalanobis
 
-from auvmission import metrics
-from auvmission.errors import FeatureError, InputError
-from auvmission.features.raster import FeatureRaster
-from auvmission.metrics import evaluate_path, m_c, m_h, m_k, m_pd, m_sd, path_points
-from auvmission.space import FeatureSpace
+from auvmission.featurespace import metrics
+from auvmission.core.errors import FeatureError, InputError
+from auvmission.terrain.features.raster import FeatureRaster
+from auvmission.featurespace.metrics import evaluate_path, m_c, m_h, m_k, m_pd, m_sd, path_points
+from auvmission.featurespace.space import FeatureSpace
 
 X0, Y0, CELL = 358000.0, 4680000.0, 5.0
 

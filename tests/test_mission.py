@@ -5,13 +5,13 @@ import affine
 import numpy as np
 import pytest
 
-from auvmission.bathymetry import Bathymetry
-from auvmission.corridor import Corridor, exact_extremes
-from auvmission.errors import InputError
-from auvmission.field import Drift
-from auvmission.geo import to_lonlat
-from auvmission.mission import TERRAIN_SPLIT_FACTOR, Mission, MissionWaypoint
-from auvmission.plan import SurveyPlan
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.motion.corridor import Corridor, exact_extremes
+from auvmission.core.errors import InputError
+from auvmission.motion.field import Drift
+from auvmission.core.geo import to_lonlat
+from auvmission.mission.model import TERRAIN_SPLIT_FACTOR, Mission, MissionWaypoint
+from auvmission.planners.plan import SurveyPlan
 
 X0, Y0 = 500_000.0, 4_600_000.0
 CRS = "EPSG:32619"

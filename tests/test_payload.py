@@ -9,15 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auvmission.payload import (
+from auvmission.vehicle.payload import (
     footprint_m,
     imaging_summary,
     min_valid_altitude_m,
     plan_imaging,
     trigger_spacing_m,
 )
-from auvmission.plan import SurveyPlan
-from auvmission.validate import validate
+from auvmission.planners.plan import SurveyPlan
+from auvmission.predive.validate import validate
 
 from test_validate import CRS, flat, mission, rules, site
 
@@ -233,7 +233,7 @@ def test_the_firmware_takes_the_trigger_distance_in_whole_metres():
     """ArduPilot's camera library: float32 on the wire, then whole metres toward zero
     (AP_Camera::set_trigger_distance(uint32_t)); seen in SITL: 0.999791 -> no triggering, 1.0 ->
     one image a metre."""
-    from auvmission.payload import firmware_trigger_distance_m as taken
+    from auvmission.vehicle.payload import firmware_trigger_distance_m as taken
 
     assert taken(0.999791) == 0.0 and taken(1.0) == 1.0 and taken(1.999) == 1.0
     assert taken(2.0) == 2.0 and taken(0.0) == 0.0 and taken(-3.0) == 0.0
@@ -266,7 +266,7 @@ def _camera_file(tmp_path, rov_camera, param1):
 
 @pytest.mark.parametrize("param1, per_m", [(1.0, 1.0), (2.0, 0.5), (2.7, 0.5), (0.999791, 0.0)])
 def test_images_are_counted_as_the_firmware_takes_them(tmp_path, rov_camera, param1, per_m):
-    from auvmission.validate import validate_file
+    from auvmission.predive.validate import validate_file
 
     b = site(flat(30.0))
     p = _camera_file(tmp_path, rov_camera, param1)

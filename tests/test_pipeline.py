@@ -6,8 +6,8 @@ import pytest
 torch = pytest.importorskip("torch", reason="learned features need the 'learned' extra (torch)")
 
 from auvmission import pipeline  # noqa: E402
-from auvmission.features import encoded  # noqa: E402
-from auvmission.synthetic import make_site  # noqa: E402
+from auvmission.terrain.features import encoded  # noqa: E402
+from auvmission.terrain.synthetic import make_site  # noqa: E402
 
 TINY = encoded.EncoderConfig(patch_size=9, conv_channels=(4, 8), fc_units=16, latent_dim=3)
 

@@ -3,8 +3,8 @@ import json
 import numpy as np
 import pytest
 
-from auvmission.errors import InputError, OutputExistsError
-from auvmission.plan import SurveyPlan
+from auvmission.core.errors import InputError, OutputExistsError
+from auvmission.planners.plan import SurveyPlan
 
 WP = np.array([[358000.0, 4678000.0], [358300.0, 4678400.0], [358900.0, 4678400.0]])
 

@@ -7,11 +7,11 @@ import pytest
 from matplotlib.image import imread
 
 from auvmission import plot
-from auvmission.errors import FeatureError, InputError, OutputExistsError
+from auvmission.core.errors import FeatureError, InputError, OutputExistsError
 from auvmission.pipeline import build_problem
 from auvmission.planners.transects import random_transects
-from auvmission.reward import farthest_first
-from auvmission.synthetic import make_site
+from auvmission.featurespace.reward import farthest_first
+from auvmission.terrain.synthetic import make_site
 
 
 @pytest.fixture(scope="module")
@@ -139,9 +139,9 @@ def test_budget_sweep_figure(tmp_path):
 
 
 def test_profile(problem, paths, tmp_path):
-    from auvmission.mission import Mission
-    from auvmission.plan import SurveyPlan
-    from auvmission.validate import validate
+    from auvmission.mission.model import Mission
+    from auvmission.planners.plan import SurveyPlan
+    from auvmission.predive.validate import validate
 
     plan = SurveyPlan(waypoints=paths["random transect"], crs=problem.bathymetry.crs,
                       vehicle="sparus2")
@@ -153,7 +153,7 @@ def test_profile(problem, paths, tmp_path):
 def test_legend_names_only_the_zones_and_area_in_the_frame(problem, paths, tmp_path, monkeypatch):
     from shapely.geometry import box
 
-    from auvmission.field import FieldGeometry, Zone
+    from auvmission.motion.field import FieldGeometry, Zone
 
     legends = []
 

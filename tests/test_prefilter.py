@@ -12,15 +12,15 @@ import pytest
 from affine import Affine
 from shapely.geometry import Polygon
 
-from auvmission import kernels
-from auvmission.bathymetry import Bathymetry
-from auvmission.constraints import Constraints
-from auvmission.field import FieldGeometry, Zone
-from auvmission.geo import parse_crs
+from auvmission.motion import kernels
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.motion.constraints import Constraints
+from auvmission.motion.field import FieldGeometry, Zone
+from auvmission.core.geo import parse_crs
 from auvmission.pipeline import build_problem
-from auvmission.prefilter import CellMasks
-from auvmission.synthetic import make_site
-from auvmission.vehicle import load_vehicle
+from auvmission.motion.prefilter import CellMasks
+from auvmission.terrain.synthetic import make_site
+from auvmission.vehicle.profile import load_vehicle
 
 CRS = parse_crs("EPSG:32619")
 

@@ -13,7 +13,7 @@ from conftest import export_bluerov2_dive
 from lxml import html as lhtml
 
 from auvmission.cli.main import cli
-from auvmission.io import sha256_file
+from auvmission.core.io import sha256_file
 
 
 def run(*args):
@@ -115,9 +115,9 @@ def test_export_report_of_the_written_file(site, crop_path, tmp_path):
 def test_every_key_of_the_report_is_rendered(site, crop_path):
     """Numbers added to the report dict later (payload, energy) appear without changes."""
     from auvmission.formats import read
-    from auvmission.report import render
-    from auvmission.validate import bathymetry_for_mission, validate_file
-    from auvmission.vehicle import load_vehicle
+    from auvmission.predive.report import render
+    from auvmission.predive.validate import bathymetry_for_mission, validate_file
+    from auvmission.vehicle.profile import load_vehicle
 
     _, dive, _ = site
     m = read(dive)

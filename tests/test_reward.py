@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from scipy.spatial.distance import cdist, mahalanobis
 
-from auvmission.errors import FeatureError
-from auvmission.reward import (NearestTracker, farthest_first, nearest_brute, nearest_kdtree,
+from auvmission.core.errors import FeatureError
+from auvmission.featurespace.reward import (NearestTracker, farthest_first, nearest_brute, nearest_kdtree,
                                use_kdtree)
-from auvmission.space import FeatureSpace
+from auvmission.featurespace.space import FeatureSpace
 
 
 @pytest.mark.parametrize("seed,n,m,d", [(0, 50, 7, 2), (1, 300, 120, 5), (2, 1000, 2500, 5),
@@ -22,7 +22,7 @@ def test_brute_kdtree_and_direct_agree(seed, n, m, d):
 
 
 def test_brute_exact_for_near_duplicates_and_small_blocks(monkeypatch):
-    import auvmission.reward as mod
+    import auvmission.featurespace.reward as mod
 
     rng = np.random.default_rng(5)
     z = rng.normal(size=(500, 5)) * 1e3

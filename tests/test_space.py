@@ -7,9 +7,9 @@ import pytest
 from affine import Affine
 from scipy.spatial.distance import mahalanobis
 
-from auvmission.errors import FeatureError
-from auvmission.features.raster import FeatureRaster
-from auvmission.space import DegenerateFeatureWarning, FeatureSpace
+from auvmission.core.errors import FeatureError
+from auvmission.terrain.features.raster import FeatureRaster
+from auvmission.featurespace.space import DegenerateFeatureWarning, FeatureSpace
 
 NAMES = ["depth_m", "slope_deg", "aspect_north", "aspect_east", "tri_m"]
 
@@ -118,7 +118,7 @@ def test_labels_and_cluster_raster():
     got = space.labels(z)
     assert got[1] == -1 and (got[[0, 2, 3, 4]] == space.pool_labels_[[0, 2, 3, 4]]).all()
     # Small chunks give the same raster as one chunk.
-    import auvmission.space as mod
+    import auvmission.featurespace.space as mod
 
     old = mod.LABEL_CHUNK
     try:

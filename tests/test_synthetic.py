@@ -5,9 +5,9 @@ import pytest
 import rasterio
 from scipy import ndimage
 
-from auvmission.bathymetry import Bathymetry
-from auvmission.errors import InputError, OutputExistsError
-from auvmission.synthetic import CLASS_NAMES, SyntheticSite, make_site, read_habitat
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.core.errors import InputError, OutputExistsError
+from auvmission.terrain.synthetic import CLASS_NAMES, SyntheticSite, make_site, read_habitat
 
 SAND, REEF, SLOPE, CHANNEL, RUBBLE = range(5)
 
@@ -97,7 +97,7 @@ def test_terrain_types_are_distinct_in_geometric_features(site):
 
 
 def test_distinct_with_the_package_features(site):
-    geometric = pytest.importorskip("auvmission.features.geometric")
+    geometric = pytest.importorskip("auvmission.terrain.features.geometric")
     fr = geometric.geometric_features(site.bathymetry)
     tri = fr.data[fr.names.index("tri_m")]
     slope = fr.data[fr.names.index("slope_deg")]

@@ -1,4 +1,4 @@
-"""Turning manoeuvres (``auvmission.turns``): every leg of a manoeuvre, and the leg to the target
+"""Turning manoeuvres (``auvmission.motion.turns``): every leg of a manoeuvre, and the leg to the target
 after it, pass the motion checks with the heading carried over, for three vehicles (Sparus II,
 BlueROV2 and a slow-turning vehicle), on flat water and over the synthetic site's terrain."""
 
@@ -9,13 +9,14 @@ import numpy as np
 import pytest
 from affine import Affine
 
-from auvmission.bathymetry import Bathymetry
-from auvmission.constraints import Constraints, angle_diff, heading_of
-from auvmission import turns
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.motion.constraints import Constraints, angle_diff, heading_of
+from auvmission.motion.legs import incoming_headings
+from auvmission.motion import turns
 from auvmission.planners.base import Termination, get_planner
 from auvmission.pipeline import build_problem
-from auvmission.synthetic import make_site
-from auvmission.vehicle import load_vehicle
+from auvmission.terrain.synthetic import make_site
+from auvmission.vehicle.profile import load_vehicle
 
 PIECE_M = 25.0
 CELL_M = 5.0
@@ -64,12 +65,21 @@ def flown(p, heading, extra, target, piece_m=PIECE_M):
     last = extra[-1] if len(extra) else p
     k = max(int(math.ceil(np.hypot(*(target - last)) / piece_m - 1e-9)), 1)
     pieces = last + (np.arange(1, k + 1) / k)[:, None] * (target - last)
-    return np.vstack([p - 1.0 * unit(heading), p, extra, pieces])
+    # the lead-in is long enough for any turn at p (a finished path's turns are checked
+    # against both their legs)
+    return np.vstack([p - 100.0 * unit(heading), p, extra, pieces])
+
+
+def search_fails(cons, path):
+    """[(leg, reason)] of the legs of ``path`` the search's checks refuse (heading carried over;
+    the turn arcs are the finished path's check, not the manoeuvre's)."""
+    codes = cons.leg_codes(path[:-1], path[1:], incoming_headings(path))
+    return [(int(i), r) for i, r in enumerate(Constraints.reason_of(codes)) if r is not None]
 
 
 def check(cons, p, heading, target, extra):
     path = flown(p, heading, extra, target)
-    _, fails = cons.path_valid(path)
+    fails = search_fails(cons, path)
     fails = [f for f in fails if f[0] > 0]  # the lead-in only carries the heading
     assert not fails, (fails, p, heading, target, extra)
     legs = np.hypot(*np.diff(path[1:], axis=0).T)
@@ -107,7 +117,9 @@ def test_random_headings_and_targets_over_terrain(site, vehicle, seed):
         target = p + rng.normal(0.0, 80.0, 2)
         extra = turns.turn_towards(cons, p, heading, target, max_piece_m=PIECE_M)
         if extra is None:  # no manoeuvre: the turn is too sharp, or the leg itself fails
-            direct_ok = cons.path_valid(flown(p, heading, np.empty((0, 2)), target)[1:])[0]
+            # the direct leg, entered on the heading (its turn arc included)
+            fails = search_fails(cons, flown(p, heading, np.empty((0, 2)), target))
+            direct_ok = not [f for f in fails if f[0] > 0]
             assert turns.turn_needed(cons, p, heading, target, PIECE_M) or not direct_ok
             continue
         n_found += 1

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from affine import Affine
 
-from auvmission.bathymetry import Bathymetry
-from auvmission.errors import InputError
-from auvmission.geo import to_lonlat
-from auvmission.mission import Mission
-from auvmission.validate import validate
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.core.errors import InputError
+from auvmission.core.geo import to_lonlat
+from auvmission.mission.model import Mission
+from auvmission.predive.validate import validate
 
 CELL = 5.0
 X0, Y0 = 358000.0, 4680000.0

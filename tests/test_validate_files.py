@@ -6,10 +6,10 @@ from affine import Affine
 from pymavlink import mavutil, mavwp
 
 from auvmission import formats
-from auvmission.bathymetry import Bathymetry
-from auvmission.geo import from_lonlat, utm_crs_for_lonlat
-from auvmission.validate import validate_file
-from auvmission.vehicle import load_vehicle
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.core.geo import from_lonlat, utm_crs_for_lonlat
+from auvmission.predive.validate import validate_file
+from auvmission.vehicle.profile import load_vehicle
 
 from pathlib import Path
 
@@ -124,7 +124,7 @@ def test_findings_number_waypoints_as_the_vehicle_does(tmp_path, rov_camera, spa
     """MAVLink: the mission item sequence (home 0, the DO_ items counted), as QGroundControl,
     ArduSub's STATUSTEXT and the .waypoints file number them; COLA2: the mission step. The
     replay's own waypoint index stays beside it."""
-    from auvmission.mission import Mission
+    from auvmission.mission.model import Mission
 
     # a survey with a speed change and camera commands between the waypoints
     pts = [(42.2400 + 0.0009 * k, -70.7000 + 0.0012 * (k % 2), 12.0) for k in range(8)]

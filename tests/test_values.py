@@ -9,10 +9,10 @@ import rasterio
 from affine import Affine
 from click.testing import CliRunner
 
-from auvmission.bathymetry import Bathymetry, ValueStats, decide_values
+from auvmission.terrain.bathymetry import Bathymetry, ValueStats, decide_values
 from auvmission.cli.main import cli
-from auvmission.errors import BathymetryError
-from auvmission.features.geometric import write_geometric_tiled
+from auvmission.core.errors import BathymetryError
+from auvmission.terrain.features.geometric import write_geometric_tiled
 from auvmission.pipeline import build_problem
 from auvmission.planners import Termination, get_planner
 

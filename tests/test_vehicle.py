@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from auvmission.errors import AuvMissionError, VehicleError
-from auvmission.payload import trigger_spacing_m
-from auvmission.vehicle import (
+from auvmission.core.errors import AuvMissionError, VehicleError
+from auvmission.vehicle.payload import trigger_spacing_m
+from auvmission.vehicle.profile import (
     KNOWN_FORMATS,
     VEHICLE_DIRS,
     ActionSpec,

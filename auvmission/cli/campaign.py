@@ -22,16 +22,23 @@ from .common import (
     output_option,
     overwrite_option,
     planning_options,
+    band_option,
     values_option,
     vehicle_option,
     vertical_mode_option,
 )
 
 
+#: The most dives one campaign plans (``--dives``): each is planned against all the earlier
+#: ones, and every dive's plan, mission file and metrics are kept until all are written.
+MAX_DIVES = 50
+
+
 @click.command("campaign", cls=PlannerCommand)
 @click.argument("bathy", type=click.Path(dir_okay=False))
 @vehicle_option()
-@click.option("--dives", type=int, default=2, show_default=True, help="Dives to plan.")
+@click.option("--dives", type=int, default=2, show_default=True,
+              help=f"Dives to plan (1 to {MAX_DIVES}).")
 @budget_option("campaign")
 @campaign_field_options
 @launch_candidates_option("campaign")
@@ -56,13 +63,14 @@ from .common import (
 @output_option("campaign")
 @area_option
 @values_option
+@band_option
 @crs_option
 @overwrite_option
 @handle_errors
 def campaign(bathy, vehicle, dives, budget, launch, recover, recover_radius, avoid, avoid_buffer,
              launch_candidates, prior, labels, uncertainty_weight, planner, features, iterations,
              time_limit, restarts, expansion, seed, params, fmt, vertical_mode, force, output,
-             area, values, raster_crs, overwrite):
+             area, values, raster_crs, overwrite, band):
     """Plan --dives dives over BATHY, one after the other: dive k treats the features sampled
     along dives 1..k-1 (and along the --prior tracks) as collected, in its reward, its M_K and
     its metrics, so it goes where the earlier dives did not.
@@ -73,31 +81,40 @@ def campaign(bathy, vehicle, dives, budget, launch, recover, recover_radius, avo
     table (campaign.md, campaign.json) of the campaign's M_K and M_C, held-out and in-sample,
     over the union of all samples after each dive."""
     from ..campaign import DEFAULT_UNCERTAINTY_WEIGHT
-    from ..errors import InputError, ValidationFailed
+    from ..core.errors import InputError, ValidationFailed
     from ..pipeline import build_problem, parse_params, parse_point
+    from .common import check_recover_radius_needs_point
 
+    check_recover_radius_needs_point(recover, recover_radius)
     kw = parse_params(params)
     check_planner(planner)
     if uncertainty_weight is not None and labels is None:
         raise InputError("--uncertainty-weight applies with --labels; give the labels CSV")
     if launch and launch_candidates:
         raise InputError("give --launch or --launch-candidates, not both")
-    if dives < 1:
-        raise InputError(f"--dives {dives}: give at least one dive")
+    if not 1 <= dives <= MAX_DIVES:
+        raise InputError(f"--dives {dives}: give 1 to {MAX_DIVES} dives (each is planned "
+                         "against every earlier one and its files written, all in one run); "
+                         "for more, run further campaigns with the earlier dives as --prior")
     if launch and len(launch) not in (1, dives):
         raise InputError(f"{len(launch)} --launch points for {dives} dives: give one for every "
                          "dive, or one for all")
-    from ..vehicle import load_vehicle
+    from ..vehicle.profile import load_vehicle
 
     prof = load_vehicle(vehicle)
     inputs = {"BATHY": bathy, "--prior": prior, "--labels": labels,
               "--launch-candidates": launch_candidates, "--avoid": avoid, "--area": area,
               "--features": features, "--vehicle": vehicle}
     folder, paths = _outputs(output, dives, prof, fmt, overwrite, inputs)
+    from .. import formats
+
+    # a format the vehicle's software cannot load is refused before any planning
+    # (given with --format and --force: written, and said after the files are)
+    unloadable = formats.check_vehicle_loads(paths["format"], prof, given=bool(fmt), force=force)
     base = build_problem(bathy, prof, budget, features=features, area=area, values=values,
                          crs=raster_crs, expansion_m=expansion, seed=seed,
                          avoid=list(avoid) or None, avoid_buffer_m=avoid_buffer,
-                         recover_radius_m=recover_radius)
+                         recover_radius_m=recover_radius, band=band)
     echo_warnings(base.warnings)
     b = base.bathymetry
     launches = [parse_point(q, b, "--launch") for q in launch] or None
@@ -142,6 +159,7 @@ def campaign(bathy, vehicle, dives, budget, launch, recover, recover_radius, avo
         click.echo(f"  dive {d['dive']}: {d['length_m']:.0f} m, {d['plan']}, {d['mission']} "
                    f"({d['validation']})")
     click.echo(f"  written to {folder}")
+    echo_warnings([unloadable] if unloadable else [])
 
 
 def _outputs(output, dives, prof, fmt, overwrite, inputs):
@@ -151,8 +169,8 @@ def _outputs(output, dives, prof, fmt, overwrite, inputs):
     from pathlib import Path
 
     from .. import formats
-    from ..errors import InputError
-    from ..io import check_output
+    from ..core.errors import InputError
+    from ..core.io import check_output
 
     folder = Path(output)
     if folder.exists() and not folder.is_dir():
@@ -187,9 +205,9 @@ def _write(camp, base, prof, folder, paths, fmt, vertical_mode, force, overwrite
     import tempfile
     from pathlib import Path
 
-    from ..export import export_plan
-    from ..heldout import held_out_fits, summarise
-    from ..io import atomic_write, jsonable
+    from ..predive.export import export_plan
+    from ..featurespace.heldout import held_out_fits, summarise
+    from ..core.io import atomic_write, jsonable
     from ..plot import plot_paths
 
     from ..campaign import campaign_metrics, table_markdown
@@ -273,7 +291,7 @@ def _write(camp, base, prof, folder, paths, fmt, vertical_mode, force, overwrite
                      f"({camp.dives[0].plan.planner}, {prof.name})\n\n")
             fh.write(table_markdown(rows, fits.n_fits))
         moves.append((t_md, paths["md"]))
-        from ..errors import OutputExistsError
+        from ..core.errors import OutputExistsError
 
         for _, final in moves:  # re-checked right before anything is moved
             if final.exists() and not overwrite:

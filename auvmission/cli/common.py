@@ -13,9 +13,9 @@ import traceback
 
 import click
 
-from ..errors import AuvMissionError
+from ..core.errors import AuvMissionError
 
-# Exit codes beyond the errors' own (auvmission.errors: 2 input, 3 validation gate, 4 vehicle
+# Exit codes beyond the errors' own (auvmission.core.errors: 2 input, 3 validation gate, 4 vehicle
 # refused, 5 link). 1 is `validate`'s verdict "the mission fails", so nothing else may exit 1:
 # a crash must never read as a verdict.
 #: An unexpected exception, a fault of auvmission: sysexits.h's EX_SOFTWARE ("an internal
@@ -139,6 +139,46 @@ def sigterm_interrupts():
         signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
 
 
+def _interrupt_inside(exc: BaseException):
+    """The KeyboardInterrupt (Ctrl-C, :class:`Terminated`) behind ``exc``, or None. A signal
+    that arrives while compiled code runs (numba's kernels) comes back out of it as a
+    ``SystemError`` whose cause is the KeyboardInterrupt: an interruption, not a fault."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+@contextlib.contextmanager
+def warning_lines():
+    """While the block runs, auvmission's own warnings (:class:`AuvMissionWarning`: a raster's
+    dropped values, a degenerate feature space) are printed as one ``warning:`` line each on
+    stderr, each text once, instead of Python's two lines with a file and a line number.
+    Other warnings go on as before."""
+    import warnings
+
+    from ..core.errors import AuvMissionWarning
+
+    seen = set()
+    previous = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if not issubclass(category, AuvMissionWarning):
+            return previous(message, category, filename, lineno, file, line)
+        text = " ".join(str(message).split())
+        if text not in seen:
+            seen.add(text)
+            click.echo(f"warning: {text}", err=True)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", AuvMissionWarning)  # the repeats are dropped above
+        warnings.showwarning = show
+        yield
+
+
 def handle_errors(func):
     """Every ending of a command is one line and a documented exit code, never a traceback:
     a library error its own code; Ctrl-C 130; SIGTERM 143; out of memory 2; a file the system
@@ -148,7 +188,7 @@ def handle_errors(func):
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
         try:
-            with sigterm_interrupts():
+            with sigterm_interrupts(), warning_lines():
                 return func(*args, **kwargs)
         except AuvMissionError as exc:
             click.echo(f"error: {exc}", err=True)
@@ -179,6 +219,11 @@ def handle_errors(func):
                        "and the free disk space", err=True)
             sys.exit(EXIT_IOERR)
         except Exception as exc:
+            stop = _interrupt_inside(exc)
+            if stop is not None:
+                what, code = interruption(stop)
+                click.echo(f"{what}; no file was left half-written", err=True)
+                sys.exit(code)
             _unexpected(exc)
 
     wrapper.handles_errors = True  # tests check that every command has it
@@ -213,7 +258,7 @@ def check_outputs(inputs: dict, outputs: dict) -> None:
     None. An input that does not exist is left out: there is nothing to destroy, the command
     says it is missing, and some inputs are a file or something else (``--area`` a box,
     ``--vehicle`` a shipped name, ``--features geometric``)."""
-    from ..errors import InputError
+    from ..core.errors import InputError
 
     ins = [(label, p) for label, p in _file_paths(inputs) if os.path.exists(p)]
     outs = list(_file_paths(outputs))
@@ -234,7 +279,7 @@ def plan_raster(source, bathy_path=None) -> dict:
     records (``{}`` for anything else, or when it is not found: the command says so)."""
     if bathy_path is not None:
         return {}
-    from ..plan import SurveyPlan, is_survey_plan, recorded_bathymetry
+    from ..planners.plan import SurveyPlan, is_survey_plan, recorded_bathymetry
 
     try:
         if not is_survey_plan(source):
@@ -267,11 +312,34 @@ def echo_warnings(warnings) -> None:
         click.echo(f"warning: {w}", err=True)
 
 
-def vehicle_option(required: bool = False):
-    """``--vehicle``: a shipped profile's name or the path of a user's .toml (default sparus2)."""
+def vehicle_option(required: bool = False, command: str | None = None):
+    """``--vehicle``: a shipped profile's name or the path of a user's .toml (default sparus2;
+    ``plot``: the one the file names)."""
+    text = "Vehicle profile name (see `auvmission vehicles`) or a path to a profile .toml."
+    if command == "plot":
+        return click.option("--vehicle", default=None, help="Vehicle profile for --kind profile "
+                            "and for the drift corridor on the map (default: the one the file "
+                            "names).")
     kw = {"required": True} if required else {"default": "sparus2", "show_default": True}
-    return click.option("--vehicle", help="Vehicle profile name (see `auvmission vehicles`) or a "
-                        "path to a profile .toml.", **kw)
+    return click.option("--vehicle", help=text, **kw)
+
+
+def bathy_option(command: str):
+    """``--bathy``: the site's raster; for a plan, the raster it was made on by default (found
+    and checked by its SHA-256); required where a mission file is uploaded."""
+    text, required = _for(command, {
+        "plot": ("Bathymetry raster (GeoTIFF) of the site. Default for a plan: the raster it was "
+                 "made on (found and checked by its SHA-256).", False),
+        "export": ("Bathymetry raster for a plan (.geojson). Default: the raster the plan was "
+                   "made on, found from the plan and checked by its SHA-256.", False),
+        "validate": ("Bathymetry raster (GeoTIFF) of the dive site; required for a mission file. "
+                     "Default for a plan (.geojson from `auvmission plan`): the raster it was "
+                     "made on, found from the plan and checked by its SHA-256.", False),
+        "upload": ("Bathymetry raster of the dive site, for the validation before the upload.",
+                   True),
+    }, "--bathy")
+    return click.option("--bathy", "bathy_path", required=required, default=None,
+                        type=click.Path(dir_okay=False), help=text)
 
 
 overwrite_option = click.option(
@@ -301,6 +369,20 @@ def values_option(func):
         show_default=True,
         help="How the raster's numbers are read: elevations (negative below sea level) or depths "
         "(positive down); 'auto' decides from the data and says what it decided.",
+    )(func)
+
+
+def band_option(func):
+    """``--band N``: the band of a multi-band bathymetry raster (from 1), for every command
+    that reads one; checked against the raster when it is read (one line naming its bands)."""
+    return click.option(
+        "--band",
+        type=int,
+        default=None,
+        metavar="N",
+        help="The band of a multi-band bathymetry raster that holds the depths or elevations "
+        "(from 1). Default: the only band; a raster of several is refused without it (for a "
+        "plan: the band it was made on).",
     )(func)
 
 
@@ -334,18 +416,32 @@ def _apply(func, opts):
 CHECKING_COMMANDS = ("validate", "upload")
 
 
-def _field_text(command: str, texts: dict, option: str) -> str:
-    """``texts[command]``; ``upload`` without an entry of its own takes validate's."""
+#: Every command a shared option may be declared for.
+COMMANDS = ("plan", "export", "campaign", "evaluate", "validate", "upload", "plot")
+
+
+def _for(command: str, texts: dict, option: str):
+    """The wording (or ``(wording, required)``) of a shared option for ``command``:
+    ``texts[command]``; without an entry of its own, ``upload`` takes validate's, and ``export``
+    the plan's after "One-step export: " (export plans as ``plan`` does, in one step before
+    writing). One lookup for every shared option."""
+    if command not in COMMANDS:
+        raise ValueError(f"{option}: unknown command {command!r}; one of {', '.join(COMMANDS)}")
     if command in texts:
         return texts[command]
     if command == "upload" and "validate" in texts:
         return texts["validate"]
+    if command == "export" and "plan" in texts:
+        text = texts["plan"]
+        if isinstance(text, tuple):
+            return ("One-step export: " + text[0][0].lower() + text[0][1:], *text[1:])
+        return "One-step export: " + text[0].lower() + text[1:]
     raise ValueError(f"{option} is not declared for `{command}`")
 
 
 def launch_option(command: str):
     """``--launch LAT,LON|E,N`` (repeatable for a campaign: one per dive)."""
-    text = _field_text(command, {
+    text = _for(command, {
         "plan": "Where the dive starts: LAT,LON in degrees or E,N in the raster's CRS. "
                 "Default: the informative start.",
         "campaign": "Where a dive starts: LAT,LON in degrees or E,N in the raster's CRS. "
@@ -368,7 +464,7 @@ def launch_option(command: str):
 def recover_option(command: str):
     """``--recover LAT,LON|E,N|launch``."""
     return click.option("--recover", default=None, metavar="LAT,LON|E,N|launch",
-                        help=_field_text(command, {
+                        help=_for(command, {
                             "plan": "Where the dive must end (within --recover-radius), or "
                                     "'launch'. The whole track, the way back included, fits the "
                                     "budget.",
@@ -389,12 +485,44 @@ def recover_option(command: str):
                         }, "--recover"))
 
 
+#: The widest ``--recover-radius`` taken (m): 10 km, wider than any site a dive covers (a
+#: radius is how near the boat the vehicle must surface; beyond this it is a typo).
+MAX_RECOVER_RADIUS_M = 10_000.0
+
+
+def check_recover_radius(ctx=None, param=None, value=None):
+    """``--recover-radius``: None, or a finite distance > 0 and at most
+    :data:`MAX_RECOVER_RADIUS_M` (else an InputError, one line); a click callback."""
+    from ..core.errors import InputError
+
+    if value is None:
+        return None
+    if not (math.isfinite(value) and 0 < value <= MAX_RECOVER_RADIUS_M):
+        raise InputError(f"--recover-radius {value!r}: give a distance > 0 and at most "
+                         f"{MAX_RECOVER_RADIUS_M:g} m (10 km, wider than any dive site) in "
+                         "metres")
+    return value
+
+
+def check_recover_radius_needs_point(recover, recover_radius) -> None:
+    """A planning command's ``--recover-radius`` without ``--recover``: an InputError (the
+    radius is of a recovery point, and nothing else would take it)."""
+    from ..core.errors import InputError
+
+    if recover_radius is not None and recover is None:
+        raise InputError(f"--recover-radius {recover_radius:g} applies to a recovery point, and "
+                         "none is given: give --recover LAT,LON (or E,N, or 'launch'), or leave "
+                         "--recover-radius out")
+
+
 def recover_radius_option(command: str):
-    """``--recover-radius M`` (default: the vehicle's waypoint tolerance)."""
+    """``--recover-radius M`` (default: the vehicle's waypoint tolerance), checked as it is
+    read (:func:`check_recover_radius`)."""
     planned = ("How near the recovery point the dive must end (m). Default: the vehicle's "
                "waypoint tolerance.")
     return click.option("--recover-radius", type=float, default=None, metavar="M",
-                        help=_field_text(command, {
+                        callback=check_recover_radius,
+                        help=_for(command, {
                             "plan": planned, "campaign": planned,
                             "validate": "How near the recovery point the dive must end (m); "
                                         "where the radius leaves room for it, the drift radius "
@@ -411,7 +539,7 @@ def avoid_option(command: str):
     """``--avoid ZONES``, repeatable."""
     planned = ("No-go zones: a GeoJSON file of polygons (lon/lat), or a QGroundControl .plan "
                "(its exclusion fence). Repeatable.")
-    return click.option("--avoid", multiple=True, metavar="ZONES", help=_field_text(command, {
+    return click.option("--avoid", multiple=True, metavar="ZONES", help=_for(command, {
         "plan": planned, "campaign": planned,
         "validate": "No-go zones (GeoJSON polygons, or a .plan's exclusion fence); repeatable. "
                     "Default for a plan: its own; for a QGroundControl .plan mission: its "
@@ -424,7 +552,7 @@ def avoid_buffer_option(command: str):
     """``--avoid-buffer M`` (default: the vehicle's zone_buffer_m)."""
     planned = "Clearance kept from the no-go zones (m). Default: the vehicle's zone_buffer_m."
     return click.option("--avoid-buffer", type=float, default=None, metavar="M",
-                        help=_field_text(command, {
+                        help=_for(command, {
                             "plan": planned, "campaign": planned, "upload": planned,
                             "validate": "Clearance kept from the no-go zones (m). Default: the "
                                         "plan's, else the vehicle's zone_buffer_m.",
@@ -434,7 +562,7 @@ def avoid_buffer_option(command: str):
 def operating_area_option(command: str):
     """``--area POLYGON`` of the commands that check a mission file (the planning commands'
     --area also crops the raster: :func:`area_option`)."""
-    return click.option("--area", default=None, metavar="POLYGON", help=_field_text(command, {
+    return click.option("--area", default=None, metavar="POLYGON", help=_for(command, {
         "validate": "Operating area (GeoJSON polygon, or a QGroundControl .plan's inclusion "
                     "fence) the track, turn arcs included, must stay in. Default for a plan: its "
                     "own; for a QGroundControl .plan mission: its geofence.",
@@ -466,16 +594,16 @@ def check_field_options(func=None, *, command: str = "validate"):
 def dive_ends(bathy, vehicle, launch=None, recover=None, recover_radius=None, plan=None,
               mission=None, path=None) -> dict:
     """The launch and recovery a mission is checked against, as
-    :func:`auvmission.validate.validate` takes them (``launch`` and ``recover`` projected into
+    :func:`auvmission.predive.validate.validate` takes them (``launch`` and ``recover`` projected into
     ``bathy``'s CRS, ``recover_radius_m``; None: not checked).
 
     Each comes from its option, parsed as ``plan`` parses it
     (:func:`auvmission.pipeline.parse_point`), else from what ``plan`` (a
-    :class:`~auvmission.plan.SurveyPlan`) or the mission file at ``path`` records: a
+    :class:`~auvmission.planners.plan.SurveyPlan`) or the mission file at ``path`` records: a
     QGroundControl ``.plan``'s one rally point is its recovery point, and a MAVLink file's home
     (its start) is what ``--recover launch`` means when no launch is known. COLA2, CSV and the
     map formats hold neither. What was taken from the record is said in one line."""
-    from ..errors import InputError
+    from ..core.errors import InputError
 
     rec, home = _recorded_ends(bathy, plan, mission, path)
 
@@ -507,7 +635,7 @@ def dive_ends(bathy, vehicle, launch=None, recover=None, recover_radius=None, pl
         ("launch", "--launch", launch, launch_xy),
         ("recovery point", "--recover", recover, recover_xy)) if given is None and xy is not None]
     if said:
-        from ..geo import to_lonlat
+        from ..core.geo import to_lonlat
 
         def ll(p):
             lon, lat = to_lonlat(bathy.crs, [p[0]], [p[1]])
@@ -529,20 +657,21 @@ def _recorded_ends(bathy, plan, mission, path):
         # in the plan's CRS, which is the bathymetry's (Mission.from_plan refuses another)
         return {"launch": plan.launch, "recover": plan.recover,
                 "recover_radius_m": plan.recover_radius_m}, None
-    fmt = getattr(mission, "source_format", None)
-    if fmt not in ("mavlink", "qgc-plan"):
+    from .. import formats
+    from ..core.geo import from_lonlat
+
+    entry = formats.of(mission)
+    if entry is None or not (entry.home_is_launch or entry.recovery_point is not None):
         return {}, None
-    from ..formats.mavlink import plan_recovery_point
-    from ..geo import from_lonlat
 
     def xy(lat, lon):
         x, y = from_lonlat(bathy.crs, [lon], [lat])
         return [float(x[0]), float(y[0])]
 
-    home = xy(mission.waypoints[0].lat, mission.waypoints[0].lon)
+    home = xy(mission.waypoints[0].lat, mission.waypoints[0].lon) if entry.home_is_launch else None
     rec = {}
-    if fmt == "qgc-plan":
-        lat, lon, n = plan_recovery_point(path)
+    if entry.recovery_point is not None:
+        lat, lon, n = entry.recovery_point(path)
         if lat is not None:
             rec["recover"] = xy(lat, lon)
         elif n > 1:
@@ -553,7 +682,7 @@ def _recorded_ends(bathy, plan, mission, path):
 
 def check_planner(name: str) -> None:
     """An InputError naming the planners unless ``name`` is one of them."""
-    from ..errors import InputError
+    from ..core.errors import InputError
     from ..planners import planner_names
 
     names = planner_names()
@@ -570,20 +699,6 @@ def check_planner(name: str) -> None:
 
 #: The commands that plan, the keys of the per-command wording below.
 PLANNING_COMMANDS = ("plan", "export", "campaign", "evaluate")
-
-
-def _for(command: str, texts: dict, option: str):
-    """``texts[command]``; for ``export`` without an entry of its own, the plan's text after
-    "One-step export: " (export plans as ``plan`` does, in one step before writing)."""
-    if command not in PLANNING_COMMANDS:
-        raise ValueError(f"{option}: unknown command {command!r}; one of "
-                         f"{', '.join(PLANNING_COMMANDS)}")
-    if command in texts:
-        return texts[command]
-    if command == "export" and "plan" in texts:
-        text = texts["plan"]
-        return "One-step export: " + text[0].lower() + text[1:]
-    raise ValueError(f"{option} is not declared for `{command}`")
 
 
 def budget_option(command: str):
@@ -681,6 +796,7 @@ def seed_option(command: str):
         "plan": "Seed of every random choice.",
         "campaign": "Seed of every random choice (dive k plans with seed + k - 1).",
         "evaluate": "Seed of the feature space and of every run.",
+        "plot": "Seed of the feature space (clusters).",
     }, "--seed"))
 
 

@@ -24,12 +24,12 @@ def download(url, output, vehicle, timeout, baud, overwrite):
     vehicle refused to send it; 5 no answer on the link, or the link lost."""
     from pathlib import Path
 
-    from ..errors import InputError
-    from ..io import check_output
+    from ..core.errors import InputError
+    from ..core.io import check_output
     from ..link.items import write_items
     from ..link.protocol import Link
     from ..link.urls import check_url
-    from ..vehicle import load_vehicle
+    from ..vehicle.profile import load_vehicle
 
     check_url(url, baud)
     check_outputs({"--vehicle": vehicle}, {"-o": output})

@@ -28,6 +28,7 @@ from .common import (
     restarts_option,
     seed_option,
     time_limit_option,
+    band_option,
     values_option,
     vehicle_option,
 )
@@ -35,7 +36,7 @@ from .common import (
 
 def _planner_params(items, planners) -> dict:
     """``["rrt.k_nearest=30", "mcts.n_rollouts=8"]`` -> ``{"rrt": {"k_nearest": 30}, ...}``."""
-    from ..errors import InputError
+    from ..core.errors import InputError
     from ..pipeline import parse_params
 
     out: dict = {}
@@ -53,7 +54,7 @@ def _planner_params(items, planners) -> dict:
 
 
 def _numbers(text, flag, kind=float, example="1000,2500,5000,10000"):
-    from ..errors import InputError
+    from ..core.errors import InputError
 
     try:
         vals = [kind(t) for t in str(text).replace(" ", "").split(",") if t]
@@ -112,13 +113,14 @@ def _numbers(text, flag, kind=float, example="1000,2500,5000,10000"):
 @field_options
 @area_option
 @values_option
+@band_option
 @crs_option
 @overwrite_option
 @handle_errors
 def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat, iterations,
              time_limit, restarts, transects, jobs, scheduler, resume, seed, params, eval_centres,
              eval_fits, k_sweep, output, no_figures, campaign, launch_candidates, launch, recover,
-             recover_radius, avoid, avoid_buffer, area, values, raster_crs, overwrite):
+             recover_radius, avoid, avoid_buffer, area, values, raster_crs, overwrite, band):
     """Run every planner --runs times over BATHY and compare them with the mean of --transects
     random transects (L_B): writes results.json, results.md and the figures into -o FOLDER, and
     prints the tables.
@@ -131,7 +133,7 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
     results.json and one results.md with the tables of each site and budget (no figures).
     Every finished task is recorded in FOLDER/tasks.json as it finishes; after an interruption,
     the same command with --resume runs only the rest."""
-    from ..errors import AuvMissionError, InputError
+    from ..core.errors import AuvMissionError, InputError
     from ..evaluate import (
         FIGURES,
         JOURNAL,
@@ -146,7 +148,10 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
     )
     from ..evaluate import evaluate as run_evaluation
     from ..evaluate.campaign import OUTPUTS as CAMPAIGN_OUTPUTS
-    from ..heldout import HeldOutFits
+    from ..featurespace.heldout import HeldOutFits
+    from .common import check_recover_radius_needs_point
+
+    check_recover_radius_needs_point(recover, recover_radius)
 
     # every name an evaluation may write into the folder, whichever kind it is
     writes = ("results.json", "results.md", *FIGURES, JOURNAL, "sweep.json", "sweep.md",
@@ -179,7 +184,7 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
             raise InputError("--campaign compares dives on one site; give one BATHY")
         return _campaign(sites[0], vehicle, budget, sweep, names, kw, features, area, values,
                          raster_crs, launch, recover, recover_radius, avoid, avoid_buffer,
-                         launch_candidates, campaign, output, overwrite)
+                         launch_candidates, campaign, output, overwrite, band)
     folder = check_results_folder(output, overwrite or resume, sweep=sweep and not several)
     journal_path = folder / JOURNAL
     if journal_path.exists() and not (resume or overwrite):
@@ -190,7 +195,7 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
                          features=features, habitat=habitat, area=area, values=values,
                          crs=raster_crs, seed=seed, launch=launch, recover=recover,
                          recover_radius_m=recover_radius, avoid=list(avoid) or None,
-                         avoid_buffer_m=avoid_buffer) for b in sites]
+                         avoid_buffer_m=avoid_buffer, band=band) for b in sites]
     try:
         # A Dask cluster is started (or reached) first: its workers start while the problems
         # are built here.
@@ -234,9 +239,9 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
 
 def _campaign(bathy, vehicle, budget, sweep, names, kw, features, area, values, raster_crs,
               launch, recover, recover_radius, avoid, avoid_buffer, candidates, campaign, output,
-              overwrite):
+              overwrite, band=None):
     """``evaluate --campaign``: one dive of 2B against two dives of B."""
-    from ..errors import InputError
+    from ..core.errors import InputError
     from ..evaluate.campaign import OUTPUTS, compare_one_and_two_dives
     from ..evaluate.results import check_folder
     from ..pipeline import build_problem, parse_point
@@ -253,7 +258,8 @@ def _campaign(bathy, vehicle, budget, sweep, names, kw, features, area, values, 
     check_folder(folder, [folder / n for n in OUTPUTS], overwrite, create=False)
     problem = build_problem(bathy, vehicle, budget, features=features, area=area, values=values,
                             crs=raster_crs, seed=kw["seed"], avoid=list(avoid) or None,
-                            avoid_buffer_m=avoid_buffer, recover_radius_m=recover_radius)
+                            avoid_buffer_m=avoid_buffer, recover_radius_m=recover_radius,
+                            band=band)
     echo_warnings(problem.warnings)
     cands = None
     if candidates:

@@ -7,6 +7,7 @@ import sys
 import click
 
 from .common import (
+    bathy_option,
     PlannerCommand,
     area_option,
     budget_option,
@@ -22,6 +23,7 @@ from .common import (
     overwrite_option,
     plan_raster,
     planning_options,
+    band_option,
     values_option,
     vehicle_option,
     vertical_mode_option,
@@ -33,9 +35,7 @@ from .common import (
 @vehicle_option(required=True)
 @output_option("export")
 @format_option("export")
-@click.option("--bathy", "bathy_path", default=None, type=click.Path(dir_okay=False),
-              help="Bathymetry raster for a plan (.geojson). Default: the raster the plan was "
-              "made on, found from the plan and checked by its SHA-256.")
+@bathy_option("export")
 @vertical_mode_option("export")
 @click.option("--crs", "csv_crs", default=None,
               help="CSV only: latlon (default), utm, or EPSG:n for the coordinate columns.")
@@ -51,13 +51,14 @@ from .common import (
 @field_options
 @area_option
 @values_option
+@band_option
 @crs_option(flag="--bathy-crs")
 @overwrite_option
 @handle_errors
 def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, force, report_path,
            budget, planner, features, iterations, time_limit, restarts, expansion, seed, params,
            plan_out, launch, recover, recover_radius, avoid, avoid_buffer, area, values,
-           raster_crs, overwrite):
+           raster_crs, overwrite, band):
     """Write SOURCE as VEHICLE's mission file, after replaying it against the bathymetry.
 
     SOURCE is a survey plan (.geojson from `auvmission plan`; its bathymetry is found from the
@@ -67,13 +68,13 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
     with --area and --avoid). A mission that fails validation is not written (exit code 3, the
     report printed) unless --force.
     """
-    from ..errors import InputError, ValidationFailed
-    from ..export import export_plan, is_plan_file
-    from ..field import field_geometry
-    from ..io import check_output
-    from ..plan import SurveyPlan, plan_bathymetry
-    from ..resolution import check_resolution
-    from ..vehicle import load_vehicle
+    from ..core.errors import InputError, ValidationFailed
+    from ..predive.export import export_plan, is_plan_file
+    from ..motion.field import field_geometry
+    from ..core.io import check_output
+    from ..planners.plan import SurveyPlan, plan_bathymetry
+    from ..terrain.resolution import check_resolution
+    from ..vehicle.profile import load_vehicle
 
     one_step = not is_plan_file(source)
     # --plan-out is written by a one-step export only
@@ -83,6 +84,12 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
                   {"-o": output, "--plan-out": plan_out if one_step else None,
                    "--report": report_path})
     prof = load_vehicle(vehicle)
+    # a format the vehicle's software cannot load is refused before any work
+    from .. import formats
+
+    # (given with --format and --force: written, and said after the file is)
+    unloadable = formats.check_vehicle_loads(formats.format_for(output, fmt, prof), prof,
+                                             given=bool(fmt), force=force, path=output)
     check_output(output, overwrite)
     for extra in (plan_out, report_path):
         if extra:
@@ -97,7 +104,7 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
                                  "(plan again with it, or export the bathymetry in one step)")
         plan = SurveyPlan.load(source)
         bathy = plan_bathymetry(plan, source, bathy_path, values=values, crs=raster_crs,
-                                warn=lambda w: echo_warnings([w]))
+                                warn=lambda w: echo_warnings([w]), band=band)
         if plan.budget_m:
             echo_warnings(check_resolution(float(plan.budget_m), bathy.cell_size,
                                            (plan.params or {}).get("expansion_m")))
@@ -110,14 +117,16 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
             raise InputError(f"{source}: not a plan (.geojson); for a one-step export from "
                              "bathymetry give --budget (m) and --planner")
         from ..pipeline import build_problem, parse_params, run_planner
+        from .common import check_recover_radius_needs_point
 
+        check_recover_radius_needs_point(recover, recover_radius)
         check_planner(planner)
         kw = parse_params(params)
         problem = build_problem(source, prof, budget, features=features, area=area,
                                 values=values, crs=raster_crs, seed=seed, launch=launch,
                                 recover=recover, recover_radius_m=recover_radius,
                                 expansion_m=expansion, avoid=list(avoid) or None,
-                                avoid_buffer_m=avoid_buffer)
+                                avoid_buffer_m=avoid_buffer, band=band)
         echo_warnings(problem.warnings)
         _, plan = run_planner(problem, planner, iterations=iterations, time_limit=time_limit,
                               restarts=restarts, seed=seed, params=kw, progress=True)
@@ -135,7 +144,8 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
     m, rep = res.mission, res.report
     t = rep.totals
     depths = [w.depth_m for w in m.waypoints if w.depth_m is not None and w.mode == "depth"]
-    click.echo(rep.to_text() if rep.findings else f"validation: {rep.verdict}")
+    # what the track was checked against: in the summary below, not twice
+    click.echo(rep.to_text(field=False) if rep.findings else f"validation: {rep.verdict}")
     click.echo("")
     click.echo(f"  format          {res.fmt}")
     click.echo(f"  waypoints       {len(m.waypoints)}")
@@ -165,9 +175,14 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
         click.echo(f"  depth range     {min(depths):.1f} - {max(depths):.1f} m (commanded)")
     click.echo(f"  max depth       {t['max_depth_m']:.1f} m (replayed)")
     click.echo(f"  min altitude    {t['min_altitude_m']:.2f} m")
+    from ..mission.findings import field_items
+
+    for i, item in enumerate(field_items(rep.field)):
+        click.echo(f"  {'checked against' if i == 0 else '':<15} {item}")
     click.echo(f"  written         {res.path}" + ("  (FORCED despite errors)" if not rep.passed else ""))
+    echo_warnings([unloadable] if unloadable else [])
     if report_path:
-        from ..report import write_report
+        from ..predive.report import write_report
 
         write_report(report_path, rep, bathy, prof, field or plan.field_geometry(),
                      mission_path=res.path, overwrite=overwrite)

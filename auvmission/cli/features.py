@@ -12,6 +12,7 @@ from .common import (
     crs_option,
     handle_errors,
     overwrite_option,
+    band_option,
     values_option,
 )
 
@@ -37,6 +38,7 @@ def _summary(path, names, shape, n_valid, seconds, notes, how) -> list[str]:
               help="Feature GeoTIFF to write (one float32 band per feature, NaN = no features).")
 @area_option
 @values_option
+@band_option
 @crs_option
 @click.option("--kind", type=click.Choice(["geometric", "encoded"]), default="geometric",
               show_default=True,
@@ -68,7 +70,7 @@ def _summary(path, names, shape, n_valid, seconds, notes, how) -> list[str]:
 @overwrite_option
 @handle_errors
 def features(bathy, output, area, values, raster_crs, kind, tile, compress, model_path, train,
-             model_out, epochs, allow_other_raster, seed, progress, overwrite):
+             model_out, epochs, allow_other_raster, seed, progress, overwrite, band):
     """Compute per-cell features of the bathymetry raster BATHY and write them to OUT.tif.
 
     The geometric kind streams large projected rasters tile by tile (a one-cell halo per tile),
@@ -76,8 +78,8 @@ def features(bathy, output, area, values, raster_crs, kind, tile, compress, mode
     the raster is loaded whole. Cells whose 3 x 3 window touches nodata or the raster's border
     have no features (NaN in every band).
     """
-    from ..errors import InputError
-    from ..io import check_output
+    from ..core.errors import InputError
+    from ..core.io import check_output
 
     check_outputs({"BATHY": bathy, "--model": model_path, "--area": area},
                   {"-o": output, "--model-out": model_out})
@@ -87,23 +89,24 @@ def features(bathy, output, area, values, raster_crs, kind, tile, compress, mode
         if model_path or train or model_out:
             raise InputError("--model, --train and --model-out apply to --kind encoded only")
         if area is None:
-            from ..features.geometric import write_geometric_tiled
+            from ..terrain.features.geometric import write_geometric_tiled
 
             res = write_geometric_tiled(bathy, output, values=values, crs=raster_crs, tile=tile,
                                         overwrite=overwrite, progress=progress,
-                                        compress=None if compress == "none" else compress)
+                                        compress=None if compress == "none" else compress,
+                                        band=band)
             how = "streamed in tiles" if res["streamed"] else "in memory"
             lines = _summary(output, res["bands"], res["shape"], res["valid_cells"],
                              time.perf_counter() - t0, res["notes"], how)
             click.echo("\n".join(lines))
             return
-        from ..bathymetry import Bathymetry
-        from ..features.geometric import geometric_features
+        from ..terrain.bathymetry import Bathymetry
+        from ..terrain.features.geometric import geometric_features
 
-        b = Bathymetry.open(bathy, values=values, crs=raster_crs, area=area)
+        b = Bathymetry.open(bathy, values=values, crs=raster_crs, area=area, band=band)
         fr = geometric_features(b)
     else:
-        from ..features import encoded  # optional: torch
+        from ..terrain.features import encoded# optional: torch
 
         encoded.require_torch()
         if model_path and train:
@@ -114,9 +117,9 @@ def features(bathy, output, area, values, raster_crs, kind, tile, compress, mode
             raise InputError("--model-out saves a model trained with --train; add --train")
         if model_out:
             check_output(model_out, overwrite)
-        from ..bathymetry import Bathymetry
+        from ..terrain.bathymetry import Bathymetry
 
-        b = Bathymetry.open(bathy, values=values, crs=raster_crs, area=area)
+        b = Bathymetry.open(bathy, values=values, crs=raster_crs, area=area, band=band)
         if train:
             model = encoded.train(b, epochs=epochs, seed=seed, progress=progress)
         else:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .common import area_option, crs_option, handle_errors, values_option
+from .common import area_option, band_option, crs_option, handle_errors, values_option
 
 
 def _row(key: str, value) -> str:
@@ -12,8 +12,8 @@ def _row(key: str, value) -> str:
 
 
 def describe(bathy) -> list[str]:
-    """The lines ``info`` prints for a loaded :class:`~auvmission.bathymetry.Bathymetry`."""
-    from ..resolution import budgets_served
+    """The lines ``info`` prints for a loaded :class:`~auvmission.terrain.bathymetry.Bathymetry`."""
+    from ..terrain.resolution import budgets_served
 
     xres, yres = bathy.res
     x0, y0, x1, y1 = bathy.bounds
@@ -48,17 +48,18 @@ def describe(bathy) -> list[str]:
 @click.command("info")
 @click.argument("bathy", metavar="BATHY")
 @values_option
+@band_option
 @crs_option
 @area_option
 @handle_errors
-def info(bathy, values, raster_crs, area):
+def info(bathy, values, raster_crs, area, band):
     """Describe the bathymetry raster BATHY (any GDAL raster, e.g. a GeoTIFF).
 
     Prints its CRS, size, resolution (m), bounds, depth range (m, positive down), the fraction
     of valid cells, how the values were read (elevations or depths, and why) and any
     normalisation applied, such as a reprojection of a lon/lat raster to UTM.
     """
-    from ..bathymetry import Bathymetry
+    from ..terrain.bathymetry import Bathymetry
 
-    b = Bathymetry.open(bathy, values=values, crs=raster_crs, area=area)
+    b = Bathymetry.open(bathy, values=values, crs=raster_crs, area=area, band=band)
     click.echo("\n".join(describe(b)))

@@ -18,13 +18,14 @@ from .common import (
     output_option,
     overwrite_option,
     planning_options,
+    band_option,
     values_option,
     vehicle_option,
 )
 
 
 def _pair(text, what):
-    from ..errors import InputError
+    from ..core.errors import InputError
 
     parts = [p for p in str(text).replace(" ", "").split(",") if p]
     try:
@@ -34,6 +35,30 @@ def _pair(text, what):
     if len(vals) != 2:
         raise InputError(f"{what} {text!r}: give two numbers separated by a comma")
     return vals
+
+
+def _checked_items(survey, problem) -> list:
+    """What the plan was made against, as `validate` says it (:func:`field_items`): the area
+    and each zone with its file, SHA-256 and buffer, and the least clearance of the track the
+    validator replays (turn arcs included), or of the planned legs where it cannot be
+    replayed."""
+    import numpy as np
+
+    from ..core.errors import InputError
+    from ..mission.findings import field_items
+    from ..mission.model import Mission
+    from ..motion.field import checked_against
+    from ..predive.validate import replayed_xy
+
+    fg = problem.field_geometry
+    xy = np.asarray(survey.waypoints, dtype=float)
+    if fg is not None and not fg.empty:
+        try:
+            xy = replayed_xy(Mission.from_plan(survey, problem.vehicle, problem.bathymetry),
+                             problem.bathymetry, problem.vehicle)
+        except InputError:
+            pass  # the planned legs, straight
+    return field_items(checked_against(fg, xy))
 
 
 @click.command("plan", cls=PlannerCommand)
@@ -50,21 +75,25 @@ def _pair(text, what):
 @output_option("plan")
 @area_option
 @values_option
+@band_option
 @crs_option
 @overwrite_option
 @handle_errors
 def plan(bathy, vehicle, budget, planner, features, start, start_latlon, launch, recover,
          recover_radius, avoid, avoid_buffer, iterations, time_limit, restarts, expansion, seed,
-         habitat, params, output, area, values, raster_crs, overwrite):
+         habitat, params, output, area, values, raster_crs, overwrite, band):
     """Plan a survey over BATHY that explores its feature space within --budget metres, flyable
     by --vehicle, and save it as GeoJSON (-o plan.geojson).
 
     The summary gives M_K and M_C twice: held-out (on 5 feature-space fits the planner never
     saw: the numbers to quote) and in-sample (on the centres and mixture it optimised against)."""
-    from ..heldout import held_out_fits, summarise
-    from ..io import check_output
+    from ..featurespace.heldout import held_out_fits, summarise
+    from ..core.io import check_output
     from ..pipeline import build_problem, parse_params, run_planner
 
+    from .common import check_recover_radius_needs_point
+
+    check_recover_radius_needs_point(recover, recover_radius)
     check_outputs({"BATHY": bathy, "--habitat": habitat, "--features": features, "--area": area,
                    "--avoid": avoid, "--vehicle": vehicle}, {"-o": output})
     check_output(output, overwrite)
@@ -76,7 +105,7 @@ def plan(bathy, vehicle, budget, planner, features, start, start_latlon, launch,
                             crs=raster_crs, start=s, start_latlon=ll, expansion_m=expansion,
                             habitat=habitat, seed=seed, launch=launch, recover=recover,
                             recover_radius_m=recover_radius, avoid=list(avoid) or None,
-                            avoid_buffer_m=avoid_buffer)
+                            avoid_buffer_m=avoid_buffer, band=band)
     echo_warnings(problem.warnings)
     result, survey = run_planner(problem, planner, iterations=iterations, time_limit=time_limit,
                                  restarts=restarts, seed=seed, params=kw, progress=True)
@@ -84,7 +113,7 @@ def plan(bathy, vehicle, budget, planner, features, start, start_latlon, launch,
     held = summarise(fits.score(result.path, problem.features, problem.sample_spacing_m))
     survey.metrics["held_out"] = {**held, "n_fits": fits.n_fits, "n_centres": fits.n_centres,
                                   "seeds": fits.seeds_}
-    from ..payload import plan_imaging
+    from ..vehicle.payload import plan_imaging
 
     imaging = plan_imaging(survey, problem.vehicle)
     if imaging is not None:
@@ -107,7 +136,7 @@ def plan(bathy, vehicle, budget, planner, features, start, start_latlon, launch,
     if m.get("m_h") is not None:
         rows.append(("M_H", f"{m['m_h']:.2f}  (habitat classes visited)"))
     if imaging is not None:
-        from ..payload import camera_words
+        from ..vehicle.payload import camera_words
 
         rows.append(("images", f"{imaging['images']} over {imaging['imaged_length_m']:.0f} m "
                      f"imaged, {imaging['imaged_area_m2']:.0f} m2 of seafloor ("
@@ -120,3 +149,6 @@ def plan(bathy, vehicle, budget, planner, features, start, start_latlon, launch,
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
         click.echo(f"  {k:<{width}}  {v}")
+    # its own column: the rows above keep their alignment
+    for i, item in enumerate(_checked_items(survey, problem)):
+        click.echo(f"  {'checked against' if i == 0 else '':<15}  {item}")

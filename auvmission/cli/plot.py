@@ -7,14 +7,18 @@ from pathlib import Path
 import click
 import numpy as np
 
-from ..plan import SurveyPlan, is_survey_plan, plan_bathymetry
+from ..planners.plan import SurveyPlan, is_survey_plan, plan_bathymetry
 from .common import (
+    bathy_option,
+    seed_option,
+    vehicle_option,
     check_outputs,
     crs_option,
     echo_warnings,
     handle_errors,
     overwrite_option,
     plan_raster,
+    band_option,
     values_option,
 )
 
@@ -41,13 +45,13 @@ class _LonLat:
         return self._ll
 
 
-def _read_bathy(path, ll, values, crs):
+def _read_bathy(path, ll, values, crs, band=None):
     import rasterio
     from rasterio.errors import RasterioIOError
 
-    from ..bathymetry import Bathymetry
-    from ..errors import BathymetryError
-    from ..validate import bathymetry_for_mission
+    from ..terrain.bathymetry import Bathymetry
+    from ..core.errors import BathymetryError
+    from ..predive.validate import bathymetry_for_mission
 
     p = Path(path)
     if not p.exists():
@@ -59,16 +63,14 @@ def _read_bathy(path, ll, values, crs):
         cells = 0  # Bathymetry.open says what is wrong with it
     if cells > FULL_RASTER_MAX_CELLS:
         return bathymetry_for_mission(_LonLat(ll), p, values=values, crs=crs,
-                                      margin_m=CROP_MARGIN_M)
-    bathy = Bathymetry.open(p, values=values, crs=crs)
+                                      margin_m=CROP_MARGIN_M, band=band)
+    bathy = Bathymetry.open(p, values=values, crs=crs, band=band)
     return bathy
 
 
 @click.command("plot")
 @click.argument("plan_or_mission", type=click.Path(dir_okay=False))
-@click.option("--bathy", "bathy_path", default=None, type=click.Path(dir_okay=False),
-              help="Bathymetry raster (GeoTIFF) of the site. Default for a plan: the raster it "
-              "was made on (found and checked by its SHA-256).")
+@bathy_option("plot")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
               help="Figure to write (.png).")
 @click.option("--kind", type=click.Choice(["map", "profile", "feature-distance"]), default="map",
@@ -79,34 +81,32 @@ def _read_bathy(path, ll, values, crs):
 @click.option("--background", type=click.Choice(["depth", "clusters"]), default="depth",
               show_default=True,
               help="Map background: hillshaded depths, or the feature-space clusters.")
-@click.option("--vehicle", default=None,
-              help="Vehicle profile for --kind profile and for the drift corridor on the map "
-              "(default: the one the file names).")
+@vehicle_option(command="plot")
 @click.option("--format", "fmt", default=None,
               help="Mission format when the extension does not tell (cola2, mavlink, csv, ...).")
 @click.option("--features", default="geometric", show_default=True,
               help="Features for the clusters and the feature distance: 'geometric' or a "
               "feature raster from `auvmission features` on the same grid.")
-@click.option("--seed", type=int, default=0, show_default=True,
-              help="Seed of the feature space (clusters).")
+@seed_option("plot")
 @click.option("--title", default=None, help="Figure title.")
 @click.option("--zoom", is_flag=True, default=False,
               help="Map: show the path's surroundings only (its extent plus a margin), not the "
               "whole raster.")
 @values_option
+@band_option
 @crs_option
 @overwrite_option
 @handle_errors
 def plot(plan_or_mission, bathy_path, output, kind, background, vehicle, fmt, features, seed,
-         title, zoom, values, raster_crs, overwrite):
+         title, zoom, values, raster_crs, overwrite, band):
     """Draw PLAN_OR_MISSION (a plan from `auvmission plan`, or any mission file) over the
     bathymetry: a map (depths or clusters), its dive profile or its feature-distance map."""
     import numpy as np
 
     from .. import formats
-    from ..errors import InputError
-    from ..geo import from_lonlat
-    from ..io import check_output
+    from ..core.errors import InputError
+    from ..core.geo import from_lonlat
+    from ..core.io import check_output
 
     check_outputs({"PLAN_OR_MISSION": plan_or_mission, "--bathy": bathy_path,
                    **(plan_raster(plan_or_mission, bathy_path) if fmt is None else {}),
@@ -132,12 +132,12 @@ def plot(plan_or_mission, bathy_path, output, kind, background, vehicle, fmt, fe
         raise InputError(f"{src}: has no waypoints to draw")
     if plan is not None:
         bathy = plan_bathymetry(plan, src, bathy_path, values=values, crs=raster_crs,
-                                warn=lambda w: echo_warnings([w]))
+                                warn=lambda w: echo_warnings([w]), band=band)
     elif bathy_path is None:
         raise InputError(f"{src}: drawing a mission file needs the bathymetry: add --bathy "
                          "BATHY.tif")
     else:
-        bathy = _read_bathy(bathy_path, ll, values, raster_crs)
+        bathy = _read_bathy(bathy_path, ll, values, raster_crs, band)
     x, y = from_lonlat(bathy.crs, ll[:, 0], ll[:, 1])
     xy = np.column_stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float)])
     x0, y0, x1, y1 = bathy.bounds
@@ -147,15 +147,15 @@ def plot(plan_or_mission, bathy_path, output, kind, background, vehicle, fmt, fe
 
     if kind == "profile":
         from ..plot import plot_profile
-        from ..validate import validate, validate_file
-        from ..vehicle import load_vehicle
+        from ..predive.validate import validate, validate_file
+        from ..vehicle.profile import load_vehicle
 
         vname = vehicle or file_vehicle
         if not vname:
             raise InputError(f"{src}: names no vehicle; give --vehicle for the dive profile")
         prof = load_vehicle(vname)
         if plan is not None:
-            from ..mission import Mission
+            from ..mission.model import Mission
 
             m = Mission.from_plan(plan, prof, bathy)
             report = validate(m, bathy, prof, source=str(src))
@@ -171,7 +171,7 @@ def plot(plan_or_mission, bathy_path, output, kind, background, vehicle, fmt, fe
     feats = space = None
     if needs_space:
         from ..pipeline import _load_features
-        from ..space import FeatureSpace
+        from ..featurespace.space import FeatureSpace
 
         feats = _load_features(bathy, features, seed)
         space = FeatureSpace(random_state=seed).fit(feats)
@@ -191,8 +191,8 @@ def plot(plan_or_mission, bathy_path, output, kind, background, vehicle, fmt, fe
             points["recovery"] = plan.recover
     vname = vehicle or file_vehicle
     if vname:
-        from ..field import Drift, drift_corridor
-        from ..vehicle import load_vehicle
+        from ..motion.field import Drift, drift_corridor
+        from ..vehicle.profile import load_vehicle
 
         corridor = drift_corridor(xy, Drift.of(load_vehicle(vname)))
         if corridor is not None:

@@ -8,12 +8,14 @@ import sys
 import click
 
 from .common import (
+    bathy_option,
     check_field_options,
     crs_option,
     dive_ends,
     echo_warnings,
     handle_errors,
     interruption,
+    band_option,
     values_option,
     vehicle_option,
 )
@@ -24,8 +26,20 @@ connect_option = click.option(
     "(udpin:0.0.0.0:14550: a BlueROV2 through its companion computer), udpout:HOST:PORT, "
     "udp:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, or a serial device (/dev/ttyACM0, COM3; "
     "with --baud).")
+def _check_timeout(ctx, param, value):
+    """``--timeout``: a finite number of seconds > 0 (else an InputError, one line)."""
+    import math
+
+    from ..core.errors import InputError
+
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise InputError(f"--timeout {value!r}: give a finite number of seconds > 0 (e.g. "
+                         "--timeout 10)")
+    return value
+
+
 timeout_option = click.option(
-    "--timeout", type=float, default=10.0, show_default=True,
+    "--timeout", type=float, default=10.0, show_default=True, callback=_check_timeout,
     help="Seconds to wait for the autopilot's heartbeat (on TCP, for the port to accept the "
     "connection too).")
 baud_option = click.option("--baud", type=int, default=115200, show_default=True,
@@ -39,7 +53,7 @@ def _bar(label, total):
 
 
 def _what_it_holds(link):
-    from ..errors import AuvMissionError
+    from ..core.errors import AuvMissionError
     from ..link.compare import holds
 
     try:
@@ -51,18 +65,18 @@ def _what_it_holds(link):
 @click.command("upload")
 @click.argument("mission_file", type=click.Path(dir_okay=False))
 @connect_option
-@click.option("--bathy", "bathy_path", required=True, type=click.Path(dir_okay=False),
-              help="Bathymetry raster of the dive site, for the validation before the upload.")
+@bathy_option("upload")
 @vehicle_option(required=True)
 @click.option("--force", is_flag=True, help="Upload the mission even if validation fails.")
 @check_field_options(command="upload")
 @timeout_option
 @baud_option
 @values_option
+@band_option
 @crs_option
 @handle_errors
 def upload(mission_file, url, bathy_path, vehicle, force, launch, recover, recover_radius, area,
-           avoid, avoid_buffer, timeout, baud, values, raster_crs):
+           avoid, avoid_buffer, timeout, baud, values, raster_crs, band):
     """Validate MISSION_FILE (.waypoints or .plan) and load it onto the vehicle at --connect
     over the MAVLink mission protocol, then read it back and compare it item by item.
 
@@ -77,21 +91,21 @@ def upload(mission_file, url, bathy_path, vehicle, force, launch, recover, recov
     message says what it now holds); 5 no answer on the link, or the link lost.
     """
     from .. import formats
-    from ..errors import AuvMissionError, InputError
-    from ..field import check_field_on_raster, field_geometry
+    from ..core.errors import AuvMissionError, InputError
+    from ..motion.field import check_field_on_raster, field_geometry
     from ..link.compare import ARDUSUB_CHANGES
     from ..link.items import read_items
     from ..link.urls import check_url
-    from ..validate import bathymetry_for_mission, validate_file
-    from ..vehicle import load_vehicle
+    from ..predive.validate import bathymetry_for_mission, validate_file
+    from ..vehicle.profile import load_vehicle
 
     check_url(url, baud)  # a URL that cannot be a link is refused before the validation
     prof = load_vehicle(vehicle)
     mission = formats.read(mission_file)
-    if mission.source_format not in formats.MAVLINK_FORMATS:
+    if not getattr(formats.of(mission), "uploadable", False):
         raise InputError(f"{mission_file}: only MAVLink mission files (.waypoints, .plan) are "
                          "uploaded; write one with `auvmission export ... -o dive.waypoints`")
-    bathy = bathymetry_for_mission(mission, bathy_path, values=values, crs=raster_crs)
+    bathy = bathymetry_for_mission(mission, bathy_path, values=values, crs=raster_crs, band=band)
     field = None
     if avoid or area is not None:
         buffer_m = prof.zone_buffer_m if avoid_buffer is None else avoid_buffer
@@ -133,7 +147,7 @@ def upload(mission_file, url, bathy_path, vehicle, force, launch, recover, recov
 
 def _upload(items, url, timeout, baud, mission_file, forced):
     """Upload ``items``, read them back and compare: (what the vehicle holds, is it ArduSub)."""
-    from ..errors import LinkError, VehicleRefused
+    from ..core.errors import LinkError, VehicleRefused
     from ..link.compare import differences, holds
     from ..link.protocol import Link
 

@@ -7,6 +7,7 @@ import sys
 import click
 
 from .common import (
+    bathy_option,
     check_field_options,
     check_outputs,
     crs_option,
@@ -15,6 +16,7 @@ from .common import (
     handle_errors,
     overwrite_option,
     plan_raster,
+    band_option,
     values_option,
     vehicle_option,
 )
@@ -22,10 +24,7 @@ from .common import (
 
 @click.command("validate")
 @click.argument("mission_file", type=click.Path(dir_okay=False))
-@click.option("--bathy", "bathy_path", default=None, type=click.Path(dir_okay=False),
-              help="Bathymetry raster (GeoTIFF) of the dive site; required for a mission file. "
-              "Default for a plan (.geojson from `auvmission plan`): the raster it was made on, "
-              "found from the plan and checked by its SHA-256.")
+@bathy_option("validate")
 @vehicle_option(required=True)
 @click.option("--format", "fmt", default=None,
               help="Mission format when the extension does not tell (cola2, cola2-v1, mavlink, "
@@ -40,11 +39,13 @@ from .common import (
               "that opens offline and prints.")
 @check_field_options(command="validate")
 @values_option
+@band_option
 @crs_option
 @overwrite_option
 @handle_errors
 def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, report_path, launch,
-             recover, recover_radius, area, avoid, avoid_buffer, values, raster_crs, overwrite):
+             recover, recover_radius, area, avoid, avoid_buffer, values, raster_crs, overwrite,
+             band):
     """Replay MISSION_FILE (any mission file, or a plan from `auvmission plan`, turned into the
     vehicle's mission as `export` would) against the bathymetry and the vehicle before a dive.
 
@@ -58,13 +59,13 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
     the vehicle's own software enforces. Exit code 0: pass (warnings allowed); 1: fail; 2: unusable input.
     """
     from .. import formats
-    from ..errors import InputError
-    from ..field import check_field_on_raster, field_geometry, plan_geofence_field
-    from ..io import atomic_write, check_output
-    from ..mission import Mission
-    from ..plan import SurveyPlan, is_survey_plan, plan_bathymetry
-    from ..validate import bathymetry_for_mission, validate, validate_file
-    from ..vehicle import load_vehicle
+    from ..core.errors import InputError
+    from ..motion.field import check_field_on_raster, field_geometry
+    from ..core.io import atomic_write, check_output
+    from ..mission.model import Mission
+    from ..planners.plan import SurveyPlan, is_survey_plan, plan_bathymetry
+    from ..predive.validate import bathymetry_for_mission, validate, validate_file
+    from ..vehicle.profile import load_vehicle
 
     plan_file = fmt is None and is_survey_plan(mission_file)
     check_outputs({"MISSION_FILE": mission_file, "--bathy": bathy_path,
@@ -84,7 +85,8 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
 
     if plan_file:
         plan = SurveyPlan.load(mission_file)
-        bathy = plan_bathymetry(plan, mission_file, bathy_path, values=values, crs=raster_crs)
+        bathy = plan_bathymetry(plan, mission_file, bathy_path, values=values, crs=raster_crs,
+                                band=band)
         field = given_field(bathy.crs, prof.zone_buffer_m) or plan.field_geometry()
         mission = Mission.from_plan(plan, prof, bathy)
         echo_warnings(check_field_on_raster(field, bathy.bounds, bathy.crs))
@@ -96,10 +98,12 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
             raise InputError(f"{mission_file}: validating a mission file needs the bathymetry of "
                              "the dive site: add --bathy BATHY.tif")
         mission = formats.read(mission_file, fmt=fmt)
-        bathy = bathymetry_for_mission(mission, bathy_path, values=values, crs=raster_crs)
+        bathy = bathymetry_for_mission(mission, bathy_path, values=values, crs=raster_crs,
+                                       band=band)
         field = given_field(bathy.crs, prof.zone_buffer_m)
-        if field is None and mission.source_format == "qgc-plan":
-            field = plan_geofence_field(mission_file, bathy.crs, prof.zone_buffer_m)
+        geofence = getattr(formats.of(mission), "geofence", None)  # a file carrying one
+        if field is None and geofence is not None:
+            field = geofence(mission_file, bathy.crs, prof.zone_buffer_m)
             if field is not None:
                 click.echo(f"checked against the geofence of {mission_file}: "
                            f"{'an operating area' if field.area is not None else 'no area'}, "
@@ -120,7 +124,7 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
         plot_profile(report, profile_path, overwrite=overwrite)
         click.echo(f"dive profile drawn in {profile_path}")
     if report_path:
-        from ..report import write_report
+        from ..predive.report import write_report
 
         write_report(report_path, report, bathy, prof, field, mission_path=mission_file,
                      overwrite=overwrite, profile_png=profile_path)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from ..vehicle import list_vehicles, load_vehicle
+from ..vehicle.profile import list_vehicles, load_vehicle
 from .common import handle_errors
 
 

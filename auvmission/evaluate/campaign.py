@@ -24,10 +24,10 @@ from pathlib import Path
 import numpy as np
 
 from ..campaign import plan_campaign
-from ..errors import PlanningError
-from ..heldout import held_out_fits, summarise
-from ..io import atomic_write, jsonable
-from ..metrics import m_c, m_k
+from ..core.errors import PlanningError
+from ..featurespace.heldout import held_out_fits, summarise
+from ..core.io import atomic_write, jsonable
+from ..featurespace.metrics import m_c, m_k
 from .results import check_folder
 
 #: Rows of the comparison table: (key, label, digits).

@@ -15,8 +15,8 @@ from dataclasses import MISSING, fields
 from pathlib import Path
 
 from .. import __version__
-from ..errors import InputError
-from ..io import atomic_write, jsonable
+from ..core.errors import InputError
+from ..core.io import atomic_write, jsonable
 from .records import BASELINE, BaselineRecord, RunRecord, TransectRecord
 
 #: File name of the journal in a results folder.

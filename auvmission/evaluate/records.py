@@ -6,7 +6,7 @@ and the figures all come from one place.
 
 ``metrics`` are the paper's metrics in the planner's own feature space (the k-means centres and
 mixture it optimised against: *in-sample*); ``held_out`` are the per-fit scores of
-:meth:`auvmission.heldout.HeldOutFits.score` on independent fits (``None`` when not scored).
+:meth:`auvmission.featurespace.heldout.HeldOutFits.score` on independent fits (``None`` when not scored).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
-from ..io import jsonable
+from ..core.io import jsonable
 
 #: Name of the baseline column.
 BASELINE = "L_B"

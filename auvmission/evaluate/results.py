@@ -3,7 +3,7 @@
 Two sets of numbers, kept apart on purpose:
 
 * **held-out** (the numbers to quote): every path scored on independent feature-space fits the
-  planners never saw (:mod:`auvmission.heldout`). M_K and M_C: mean +- standard deviation over
+  planners never saw (:mod:`auvmission.featurespace.heldout`). M_K and M_C: mean +- standard deviation over
   the runs (a run's value is its mean over the fits). M_K / L_B: per fit, the planner's mean M_K
   over the runs divided by the transects' mean M_K on the same fit; mean +- standard deviation
   over the fits (how much the yardstick itself moves). The K sweep gives the same ratio at every
@@ -23,9 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__, plot
-from ..errors import InputError, OutputExistsError
-from ..io import atomic_write, jsonable
+from .. import __version__
+from .. import plot
+from ..core.errors import InputError, OutputExistsError
+from ..core.io import atomic_write, jsonable
 from .records import BASELINE, BaselineRecord, RunRecord
 
 #: Metrics of the in-sample table: key -> (row label, better: "max" | "min" | None, decimals).
@@ -103,7 +104,9 @@ def _fit_means(records, key, k=None):
 def _ratio_stats(num, den) -> dict:
     if num is None or den is None:
         return {"mean": None, "std": None, "n": 0}
-    return stats(num / den)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # a baseline of 0 (a flat site, where every path scores alike) has no ratio: skipped
+        return stats(num / den)
 
 
 # ---------------------------------------------------------------------------------------------

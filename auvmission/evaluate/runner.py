@@ -7,7 +7,7 @@ budget) goes to one scheduler (:mod:`.schedulers`: the local process pool or a D
 problems sent to the workers once) and one that fails is recorded with its seed and error while
 the others go on. Finished tasks are written to the journal (:mod:`.journal`) as they arrive, and
 a resumed evaluation skips them. Then every path is scored on the held-out feature-space fits
-(:class:`auvmission.heldout.HeldOutFits`), fitted once per site in this process; the held-out
+(:class:`auvmission.featurespace.heldout.HeldOutFits`), fitted once per site in this process; the held-out
 fits derive their seeds from ``seed`` and never use the planners' feature-space seed.
 """
 
@@ -16,9 +16,9 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-from ..errors import AuvMissionError, InputError
-from ..heldout import DEFAULT_K, DEFAULT_K_SWEEP, MIN_FITS, HeldOutFits, held_out_fits
-from ..io import jsonable
+from ..core.errors import AuvMissionError, InputError
+from ..featurespace.heldout import DEFAULT_K, DEFAULT_K_SWEEP, MIN_FITS, HeldOutFits, held_out_fits
+from ..core.io import jsonable
 from ..planners import Termination, default_iterations, get_planner, planner_names
 from .journal import Journal, entry_key
 from .records import BASELINE, path_records
@@ -249,7 +249,7 @@ def evaluate(problem, planners, runs: int = 10, iterations: int | None = None,
     ``scheduler``: ``"local"`` (a process pool), ``"dask"`` (a Dask LocalCluster of ``jobs``
     processes) or a Dask scheduler's address. ``held_out``: True (fit ``n_fits`` held-out spaces
     with ``eval_centres`` k-means centres and the ``k_sweep``), a fitted
-    :class:`~auvmission.heldout.HeldOutFits` (shared, e.g. by the budgets of a sweep) or False
+    :class:`~auvmission.featurespace.heldout.HeldOutFits` (shared, e.g. by the budgets of a sweep) or False
     (in-sample metrics only). ``journal``: record finished tasks there, skip those it holds.
     """
 

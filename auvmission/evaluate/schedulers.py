@@ -28,7 +28,7 @@ import pickle
 import re
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
-from ..errors import InputError, MissingDependencyError, SchedulerError
+from ..core.errors import InputError, MissingDependencyError, SchedulerError
 from .tasks import _mp_context, lost, run_task, with_budget
 
 #: How to get the Dask extra.

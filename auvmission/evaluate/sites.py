@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import __version__
-from ..io import jsonable
+from ..core.io import jsonable
 from .results import EvaluationResult, check_folder, write_results
 from .runner import evaluate_sites
 

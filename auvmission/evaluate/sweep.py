@@ -9,9 +9,10 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from .. import __version__, plot
-from ..errors import InputError
-from ..io import atomic_write, jsonable
+from .. import __version__
+from .. import plot
+from ..core.errors import InputError
+from ..core.io import atomic_write, jsonable
 from .records import BASELINE
 from .results import HELD_OUT_ROWS, TABLE_ROWS, check_folder, markdown_table
 from .runner import (

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import __version__
-from ..errors import InputError
-from ..io import jsonable
+from ..core.errors import InputError
+from ..core.io import jsonable
 from ..pipeline import build_problem, run_planner
 from ..planners.transects import random_transects
 from .records import BASELINE, METRIC_KEYS, BaselineRecord, RunRecord, TransectRecord
@@ -64,6 +64,7 @@ class ProblemSpec:
     recover_radius_m: float | None = None
     avoid: list | None = None
     avoid_buffer_m: float | None = None
+    band: int | None = None
 
     def build(self, **override):
 

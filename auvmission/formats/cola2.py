@@ -20,6 +20,9 @@ point is not the previous waypoint gets a waypoint at its initial point. ``park`
 as transit waypoints (their hold time is not part of a Mission). ``heave_mode`` 2 ("both") is read
 as altitude mode. The actions of each step are kept on its waypoint (``(id, params)``). Errors
 name the element and its line.
+
+Format rules (:func:`lint_cola2`): what makes COLA2 refuse a file, load zero steps (a comment)
+or read a value otherwise (booleans in the other version's case, a missing tag).
 """
 
 from __future__ import annotations
@@ -28,10 +31,11 @@ import math
 
 from lxml import etree
 
-from ..errors import MissionFormatError
-from ..mission import Mission
-from ..payload import leg_imaging
-from ._common import Format, approx_distance_m, check_lat_lon, fail, fdeg, fnum, stem
+from ..core.errors import MissionFormatError
+from ..mission.model import Mission
+from ..vehicle.payload import leg_imaging
+from ._common import (Format, approx_distance_m, check_lat_lon, fail, fdeg, fnum, format_finding,
+                      stem, xml_root)
 
 #: COLA2's max_distance_to_waypoint (metres): 20.10 configuration and 3.x.
 MAX_DISTANCE_TO_WAYPOINT_M = {2: 750.0, 1: 300.0}
@@ -324,7 +328,8 @@ def read_text(text: str, source: str = "mission.xml", expect_version: int | None
         root = etree.fromstring(data, parser)
     except etree.XMLSyntaxError as exc:
         line = getattr(exc, "lineno", None) or (exc.position[0] if getattr(exc, "position", None) else "?")
-        raise fail(source, f"line {line}", f"malformed XML ({exc.msg if hasattr(exc, 'msg') else exc})",
+        msg = str(exc.msg if hasattr(exc, "msg") else exc).replace("\n", "")  # libxml2: "...\n, line 6"
+        raise fail(source, f"line {line}", f"malformed XML ({msg})",
                    "the file may be truncated; re-export it") from None
     for node in list(root.itersiblings(preceding=True)) + list(root.iter()):
         if isinstance(node, etree._Comment):
@@ -410,7 +415,111 @@ def write_v2(mission: Mission, vehicle=None, max_distance_to_waypoint_m: float |
     return write_text(mission, vehicle, version=2, max_distance_to_waypoint_m=max_distance_to_waypoint_m)
 
 
-COLA2 = Format("cola2", (".xml",), "COLA2 mission XML v2 (COLA2 20.10 and later; Sparus II, Girona 500)",
-               write_v2, read_text, options=("max_distance_to_waypoint_m",))
-COLA2_V1 = Format("cola2-v1", (".xml",), "COLA2 mission XML v1 (COLA2 3.x)",
-                  write_v1, read_v1, options=("max_distance_to_waypoint_m",))
+# ---------------------------------------------------------------------- format rules
+#: The tags each v2 maneuver type needs, in the order the rules name them.
+_RULE_TAGS = {"goto": GOTO_TAGS, "section": GOTO_TAGS + ("initial_latitude", "initial_longitude",
+                                                          "initial_depth"),
+              "park": PARK_TAGS}
+
+
+def lint_cola2(raw: bytes, fmt: str, source="mission") -> list:
+    """The findings for a COLA2 mission's bytes ``raw`` read as ``fmt`` (``cola2`` for v2, else
+    v1): what makes COLA2 refuse the file, load zero steps, or read a value otherwise."""
+    return _lint(raw, 2 if fmt == "cola2" else 1, source)
+
+
+def _lint(raw: bytes, version: int, source="mission") -> list:
+    out = []
+    try:
+        root = etree.fromstring(raw, etree.XMLParser(remove_comments=False, resolve_entities=False))
+    except etree.XMLSyntaxError as exc:
+        return [format_finding(f"{source}: not well-formed XML ({exc})")]
+    if root.tag != "mission":
+        return [format_finding(f"{source}: root element is <{root.tag}>, not <mission>")]
+    for c in root.iter():
+        if isinstance(c, etree._Comment):
+            out.append(format_finding(f"{source} line {c.sourceline}: XML comment; the COLA2 parser "
+                                      "then loads zero steps without an error"))
+    children = [c for c in root if isinstance(c.tag, str)]
+    if version == 2:
+        if not children or children[0].tag != "version":
+            out.append(format_finding(f"{source}: first child of <mission> must be "
+                                      "<version>2.0</version>"))
+        elif (children[0].text or "").strip() != "2.0":
+            out.append(format_finding(f"{source} line {children[0].sourceline}: <version> must be "
+                                      f"exactly '2.0', not {children[0].text!r}"))
+    steps = [c for c in children if c.tag == "mission_step"]
+    if not steps:
+        out.append(format_finding(f"{source}: no <mission_step>; the vehicle would do nothing"))
+    for i, step in enumerate(steps, start=1):
+        where = f"{source} mission_step {i} (line {step.sourceline})"
+        mans = step.findall("maneuver")
+        if len(mans) != 1:
+            out.append(format_finding(f"{where}: needs exactly one <maneuver>, has {len(mans)}", i))
+            continue
+        man = mans[0]
+        kind = man.get("type")
+        if version == 2:
+            need = _RULE_TAGS.get(kind)
+            if need is None:
+                out.append(format_finding(f"{where}: maneuver type {kind!r}; COLA2 v2 takes goto, "
+                                          "section or park", i))
+                continue
+            for tag in need:
+                el = man.find(tag)
+                if el is None or not (el.text or "").strip():
+                    out.append(format_finding(f"{where}: <{tag}> missing in {kind}", i))
+            hm = man.findtext("heave_mode")
+            if hm is not None and hm.strip() not in ("0", "1", "2"):
+                out.append(format_finding(f"{where}: heave_mode {hm.strip()!r}; must be 0, 1 or 2", i))
+            for tag in ("no_altitude_goes_up", "use_yaw"):
+                v = man.findtext(tag)
+                if v is not None and v.strip() not in ("true", "false"):
+                    out.append(format_finding(f"{where}: <{tag}> is {v.strip()!r}; booleans are "
+                                              "lowercase true/false in v2 (one parser reads 'True' "
+                                              "as false)", i))
+        else:
+            if kind not in V1_TYPES:
+                out.append(format_finding(f"{where}: maneuver type {kind!r}; COLA2 v1 takes "
+                                          "waypoint, section or park", i))
+            for el in man.iter("altitude_mode"):
+                if (el.text or "").strip() not in ("True", "False"):
+                    out.append(format_finding(f"{where}: <altitude_mode> is {el.text!r}; booleans "
+                                              "are capitalised True/False in v1", i))
+        for act in step.iter("action"):
+            kids = [c for c in act if isinstance(c.tag, str)]
+            if not kids or kids[0].tag != "action_id" or not (kids[0].text or "").strip():
+                out.append(format_finding(f"{where}: <action> must start with a non-empty "
+                                          "<action_id>", i))
+    return out
+
+
+def _lint_v2(raw: bytes, vehicle=None, source="mission") -> list:
+    return _lint(raw, 2, source)
+
+
+def _lint_v1(raw: bytes, vehicle=None, source="mission") -> list:
+    return _lint(raw, 1, source)
+
+
+def sniff(head: str) -> bool:
+    """A COLA2 mission of either version: XML whose root element is ``<mission>``."""
+    return head.startswith("<") and xml_root(head) == "mission"
+
+
+#: What COLA2 vehicles can have: the payload switched by the mission's start and stop actions
+#: (the default), its own timer, or none; steps numbered from 1 in the order of the file.
+_COLA2_CAPABILITIES = dict(
+    family="cola2", camera_controls=("actions", "interval", "none"), camera_default="actions",
+    camera_actions=True, numbering_word="step")
+COLA2 = Format("cola2", (".xml",), 
+               "COLA2 mission XML v2 (COLA2 20.10 and later; Sparus II, Girona 500)",
+               write_v2, read_text, options=("max_distance_to_waypoint_m",), sniff=sniff,
+               lint=_lint_v2, order=10, **_COLA2_CAPABILITIES)
+# v1 files are also found by COLA2's sniff (its reader reads either version)
+COLA2_V1 = Format("cola2-v1", (".xml",),  "COLA2 mission XML v1 (COLA2 3.x)",
+                  write_v1, read_v1, options=("max_distance_to_waypoint_m",), lint=_lint_v1,
+                  order=11, **_COLA2_CAPABILITIES)
+
+#: The registry's entries from this module (:mod:`auvmission.formats` finds them).
+REGISTERED = (COLA2, COLA2_V1)

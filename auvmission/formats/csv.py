@@ -19,10 +19,11 @@ import csv as _csv
 import io
 import math
 
-from ..errors import InputError, MissionFormatError
-from ..geo import crs_to_string, parse_crs, transform_xy, utm_crs_for_lonlat, WGS84
-from ..mission import MODES, KINDS, Mission
-from ._common import Format, M_DECIMALS, assign_kinds, check_lat_lon, fail, fdeg, fnum, stem
+from ..core.errors import InputError, MissionFormatError
+from ..core.geo import crs_to_string, parse_crs, transform_xy, utm_crs_for_lonlat, WGS84
+from ..mission.model import MODES, KINDS, Mission
+from ._common import (Format, M_DECIMALS, assign_kinds, check_lat_lon, check_mission_crs, fail,
+                      fdeg, fnum, stem)
 
 TAIL = ("crs", "depth_m", "altitude_m", "speed_m_s", "tolerance_m", "along_track_m", "eta_s",
         "imaged")
@@ -109,7 +110,12 @@ def _num(row, idx, source, where, what, required=False):
 
 def read_text(text: str, source: str = "mission.csv") -> Mission:
     text = text.lstrip("\ufeff")
-    rows = list(_csv.reader(io.StringIO(text)))
+    reader = _csv.reader(io.StringIO(text))
+    try:
+        rows = list(reader)
+    except _csv.Error as exc:  # a field over the csv module's limit of 131072 characters
+        raise fail(source, f"line {reader.line_num}", f"not readable as CSV ({exc})",
+                   "expected a header row and one row per waypoint") from None
     numbered = [(i + 1, r) for i, r in enumerate(rows) if any(c.strip() for c in r)]
     if not numbered:
         raise fail(source, "", "empty file", "expected a header row and one row per waypoint")
@@ -147,6 +153,7 @@ def read_text(text: str, source: str = "mission.csv") -> Mission:
                 file_crs = parse_crs(crs_text)
             except InputError:
                 raise fail(source, where, f"unknown crs {crs_text[:40]!r}", "give EPSG:n") from None
+            check_mission_crs(file_crs, crs_text, source, where)
         elif crs_text != crs_seen:
             raise fail(source, where, f"crs {crs_text!r} differs from {crs_seen!r} on the first row",
                        "write every row in one CRS")
@@ -191,7 +198,23 @@ def read_text(text: str, source: str = "mission.csv") -> Mission:
     return Mission.from_lonlat(records, crs=crs, name=stem(source), source_format="csv", notes=notes)
 
 
-FORMAT = Format("csv", (".csv",), "CSV waypoints with a crs column on every row", write_text, read_text,
-                options=("crs",))
+def sniff(head: str) -> bool:
+    """A CSV mission: a first row of comma-separated column names with a position column."""
+    if head.startswith(("<", "{")):
+        return False
+    first = head.splitlines()[0].lower() if head else ""
+    return "," in first and ("lat" in first or "easting" in first or first.startswith("seq"))
+
+
+#: Vehicles that load CSV read where to image from the file's ``imaged`` column (the default),
+#: or the camera runs on its own timer, or there is none. Positions are written with 9-decimal
+#: degrees (or 4-decimal metres), depths and altitudes with 4 decimals.
+FORMAT = Format("csv", (".csv",),  "CSV waypoints with a crs column on every row", write_text, read_text,
+                options=("crs",), family="csv", sniff=sniff,
+                camera_controls=("mission", "interval", "none"), camera_default="mission",
+                order=30, interchange=True)
 
 __all__ = ["FORMAT", "read_text", "write_text", "resolve_crs", "M_DECIMALS"]
+
+#: The registry's entries from this module (:mod:`auvmission.formats` finds them).
+REGISTERED = (FORMAT,)

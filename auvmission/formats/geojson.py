@@ -16,10 +16,11 @@ from __future__ import annotations
 import json
 import math
 
-from ..errors import MissionFormatError
-from ..geo import parse_crs
-from ..mission import KINDS, MODES, Mission
-from ._common import DEG_DECIMALS, Format, check_lat_lon, fail, stem
+from ..core.errors import MissionFormatError
+from ..core.geo import parse_crs
+from ..mission.model import KINDS, MODES, Mission
+from ._common import (DEG_DECIMALS, Format, check_lat_lon, check_mission_crs, fail, json_float,
+                      load_json, short, stem)
 
 
 def _n(v, decimals=6):
@@ -68,17 +69,13 @@ def _num(props, key, source, where, required=False):
         if required:
             raise fail(source, f"{where}.properties.{key}", "missing")
         return None
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise fail(source, f"{where}.properties.{key}", f"{v!r} is not a number")
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(json_float(v)):
+        raise fail(source, f"{where}.properties.{key}", f"{short(v)} is not a number")
     return float(v)
 
 
 def read_text(text: str, source: str = "mission.geojson") -> Mission:
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise fail(source, f"line {exc.lineno}", f"malformed JSON ({exc.msg})",
-                   "the file may be truncated") from None
+    doc = load_json(text, source, "the file may be truncated")
     if not isinstance(doc, dict) or doc.get("type") != "FeatureCollection" or \
             not isinstance(doc.get("features"), list):
         raise fail(source, "", "not a GeoJSON FeatureCollection", "expected a mission GeoJSON")
@@ -89,6 +86,8 @@ def read_text(text: str, source: str = "mission.geojson") -> Mission:
         if not isinstance(f, dict) or f.get("type") != "Feature":
             raise fail(source, where, "not a GeoJSON Feature")
         geom = f.get("geometry") or {}
+        if not isinstance(geom, dict):
+            raise fail(source, f"{where}.geometry", "not an object")
         props = f.get("properties") or {}
         if not isinstance(props, dict):
             raise fail(source, f"{where}.properties", "not an object")
@@ -107,9 +106,10 @@ def read_text(text: str, source: str = "mission.geojson") -> Mission:
     records = []
     for _, where, geom, props in points:
         c = geom.get("coordinates")
-        if not isinstance(c, list) or len(c) < 2 or not all(isinstance(v, (int, float)) for v in c[:2]):
+        if not isinstance(c, list) or len(c) < 2 or \
+                not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in c[:2]):
             raise fail(source, f"{where}.geometry.coordinates", "expected [lon, lat]")
-        lon, lat = float(c[0]), float(c[1])
+        lon, lat = json_float(c[0]), json_float(c[1])
         check_lat_lon(lat, lon, source, where)
         mode = props.get("mode")
         if mode not in MODES:
@@ -137,9 +137,23 @@ def read_text(text: str, source: str = "mission.geojson") -> Mission:
             crs = parse_crs(meta["crs"])
         except Exception:
             raise fail(source, "mission properties.crs", f"unknown CRS {str(meta['crs'])[:40]!r}") from None
+        check_mission_crs(crs, meta["crs"], source, "mission properties.crs")
+    for key in ("name", "vehicle"):
+        if meta.get(key) is not None and not isinstance(meta[key], str):
+            raise fail(source, f"mission properties.{key}", f"{short(meta[key])} is not a string")
     return Mission.from_lonlat(records, crs=crs, vehicle=meta.get("vehicle"),
                                name=meta.get("name") or stem(source), source_format="geojson")
 
 
-FORMAT = Format("geojson", (".geojson", ".json"), "GeoJSON LineString + waypoint Points (QGIS)",
-                write_text, read_text, vehicle_loads=False)
+def sniff(head: str) -> bool:
+    """A GeoJSON FeatureCollection (not a QGroundControl plan, which is JSON too)."""
+    return head.startswith("{") and "FeatureCollection" in head and '"fileType"' not in head
+
+
+#: Depths and altitudes are written with 6 decimals.
+FORMAT = Format("geojson", (".geojson", ".json"),  "GeoJSON LineString + waypoint Points (QGIS)",
+                write_text, read_text, vehicle_loads=False, family="map", sniff=sniff,
+                depth_precision_m=1e-6, order=40)
+
+#: The registry's entries from this module (:mod:`auvmission.formats` finds them).
+REGISTERED = (FORMAT,)

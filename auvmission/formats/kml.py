@@ -16,10 +16,10 @@ import math
 
 from lxml import etree
 
-from ..errors import MissionFormatError
-from ..geo import parse_crs
-from ..mission import KINDS, MODES, Mission
-from ._common import Format, check_lat_lon, fail, fdeg, fnum, stem
+from ..core.errors import MissionFormatError
+from ..core.geo import parse_crs
+from ..mission.model import KINDS, MODES, Mission
+from ._common import Format, check_lat_lon, check_mission_crs, fail, fdeg, fnum, stem, xml_root
 
 NS = "http://www.opengis.net/kml/2.2"
 FIELDS = ("seq", "kind", "mode", "depth_m", "altitude_m", "speed_m_s", "tolerance_m",
@@ -95,7 +95,8 @@ def read_text(text: str, source: str = "mission.kml") -> Mission:
     try:
         root = etree.fromstring(data, parser)
     except etree.XMLSyntaxError as exc:
-        raise fail(source, f"line {exc.lineno}", f"malformed XML ({exc.msg})",
+        msg = str(exc.msg).replace("\n", "")  # libxml2: "Invalid character...\n, line 6, column 3"
+        raise fail(source, f"line {exc.lineno}", f"malformed XML ({msg})",
                    "the file may be truncated") from None
     if _local(root) != "kml":
         raise fail(source, f"<{_local(root)}> (line {root.sourceline})", "root element is not <kml>")
@@ -165,10 +166,21 @@ def read_text(text: str, source: str = "mission.kml") -> Mission:
             crs = parse_crs(text_crs)
         except Exception:
             raise fail(source, f"Data crs (line {el.sourceline})", f"unknown CRS {text_crs[:40]!r}") from None
+        check_mission_crs(crs, text_crs, source, f"Data crs (line {el.sourceline})")
     vehicle = meta.get("vehicle", ("", None))[0] or None
     name = (name_el[0].text or "").strip() if name_el else ""
     return Mission.from_lonlat([r for _, r in rows], crs=crs, vehicle=vehicle,
                                name=name or stem(source), source_format="kml")
 
 
-FORMAT = Format("kml", (".kml",), "KML for Google Earth", write_text, read_text, vehicle_loads=False)
+def sniff(head: str) -> bool:
+    """A KML document: XML whose root element is ``<kml>``."""
+    return head.startswith("<") and xml_root(head) == "kml"
+
+
+#: Depths and altitudes are written with 6 decimals.
+FORMAT = Format("kml", (".kml",),  "KML for Google Earth", write_text, read_text, vehicle_loads=False,
+                family="map", sniff=sniff, depth_precision_m=1e-6, order=50)
+
+#: The registry's entries from this module (:mod:`auvmission.formats` finds them).
+REGISTERED = (FORMAT,)

@@ -38,6 +38,11 @@ stored: the first waypoint is the transit (the descent), the rest survey legs, a
 starts and after it last stops are transits, and each leg is imaged where the trigger distance in
 force is above 0. Errors
 name the line (``.waypoints``) or the item (``.plan``).
+
+Format rules (:func:`lint_waypoints`, :func:`lint_plan`): what QGroundControl or ArduSub refuses
+(RTL and CONDITION_* commands, _INT frames, blank or comment lines), skips (NAV_TAKEOFF, a speed
+change before the first waypoint) or flies otherwise (z = 0 underwater, a camera command the
+vehicle's camera does not run, a trigger distance that is not whole metres).
 """
 
 from __future__ import annotations
@@ -46,13 +51,16 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 from pymavlink import mavutil
 
-from ..errors import MissionFormatError
-from ..field import qgc_geofence
-from ..mission import Mission
-from ..payload import leg_imaging, trigger_spacing_m
-from ._common import Format, check_lat_lon, fail, stem
+from ..core.errors import MissionFormatError
+from ..motion.field import plan_geofence_field, qgc_geofence
+from ..mission.findings import WARNING, Finding
+from ..mission.model import Mission
+from ..vehicle.payload import firmware_trigger_distance_m, leg_imaging, trigger_spacing_m
+from ._common import (Format, check_lat_lon, fail, format_finding, json_float, load_json, short,
+                      stem)
 
 ML = mavutil.mavlink
 CMD_WAYPOINT = ML.MAV_CMD_NAV_WAYPOINT
@@ -181,8 +189,8 @@ def waypoints_text(home, items, home_frame=FRAME_GLOBAL) -> str:
 
 def write_plan(mission: Mission, vehicle=None, field=None, recover=None) -> str:
     """QGroundControl .plan JSON of ``mission``; with ``field`` (a
-    :class:`~auvmission.field.FieldGeometry`) its geofence holds the operating area and the
-    no-go zones (:func:`~auvmission.field.qgc_geofence`); with ``recover`` (lat, lon in
+    :class:`~auvmission.motion.field.FieldGeometry`) its geofence holds the operating area and the
+    no-go zones (:func:`~auvmission.motion.field.qgc_geofence`); with ``recover`` (lat, lon in
     degrees) its one rally point is the recovery point (:func:`plan_recovery_point`)."""
     home, items = mission_items(mission, vehicle)
     rally = None if recover is None else [[round(float(recover[0]), 9),
@@ -198,7 +206,7 @@ def plan_recovery_point(path):
     source = str(path)
     try:
         doc = json.loads(Path(path).read_text(encoding="utf-8-sig"))
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):
         return None, None, 0  # the mission reader reports an unreadable file
     rally = doc.get("rallyPoints") if isinstance(doc, dict) else None
     points = rally.get("points") if isinstance(rally, dict) else None
@@ -209,7 +217,7 @@ def plan_recovery_point(path):
             and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in p)):
         raise fail(source, "rallyPoints.points[0]", f"{str(p)[:40]!r} is not [lat, lon, alt]",
                    "fix or remove the rally point in QGroundControl")
-    lat, lon = float(p[0]), float(p[1])
+    lat, lon = json_float(p[0]), json_float(p[1])
     check_lat_lon(lat, lon, source, "rallyPoints.points[0]")
     return lat, lon, 1
 
@@ -354,8 +362,8 @@ def _mission_from_items(home, items, source, fmt, notes):
 def _parse_num(text, kind, source, where, what):
     try:
         return kind(text) if kind is float else int(float(text)) if "." in text else int(text)
-    except ValueError:
-        raise fail(source, where, f"{what} {text!r} is not a number") from None
+    except (ValueError, OverflowError):  # OverflowError: int(float("1.0e999")), infinity
+        raise fail(source, where, f"{what} {short(text)} is not a number") from None
 
 
 def read_waypoints(text: str, source: str = "mission.waypoints") -> Mission:
@@ -414,17 +422,13 @@ def _key(obj, key, typ, source, path):
 
 
 def read_plan(text: str, source: str = "mission.plan") -> Mission:
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise fail(source, f"line {exc.lineno}", f"malformed JSON ({exc.msg})",
-                   "the file may be truncated; re-export it") from None
+    doc = load_json(text, source, "the file may be truncated; re-export it")
     if not isinstance(doc, dict):
         raise fail(source, "", "not a JSON object", "expected a QGroundControl .plan")
     if doc.get("fileType") != "Plan":
         raise fail(source, "fileType", f"{doc.get('fileType')!r} is not 'Plan'", "expected a QGroundControl .plan")
     if "geoFence" in doc and not isinstance(doc["geoFence"], dict):
-        # said as the zone reader (auvmission.field) says it, which reads the fence's contents
+        # said as the zone reader (auvmission.motion.field) says it, which reads the fence's contents
         raise fail(source, "geoFence", f"{json.dumps(doc['geoFence'])[:30]} is not an object",
                    'QGroundControl writes {"circles": [], "polygons": [], "version": 2}')
     for k in ("version", "groundStation", "mission", "geoFence", "rallyPoints"):
@@ -435,7 +439,7 @@ def read_plan(text: str, source: str = "mission.plan") -> Mission:
                  ("hoverSpeed", float), ("plannedHomePosition", list), ("items", list)):
         _key(mis, k, t, source, "mission")
     hp = mis["plannedHomePosition"]
-    if len(hp) != 3 or not all(isinstance(v, (int, float)) for v in hp):
+    if len(hp) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in hp):
         raise fail(source, "mission.plannedHomePosition", "expected [lat, lon, alt]")
     items = []
     for n, it in enumerate(mis["items"]):
@@ -458,19 +462,273 @@ def read_plan(text: str, source: str = "mission.plan") -> Mission:
                 v = 0.0 if k < 4 else math.nan
             if not isinstance(v, (int, float)) or isinstance(v, bool):
                 raise fail(source, f"{path}.params[{k}]", f"{v!r} is not a number")
-            vals.append(float(v))
+            vals.append(json_float(v))
         if any(not math.isfinite(v) for v in vals[4:]) and it["command"] not in (CMD_SPEED,) + CMD_SKIPPED:
-            raise fail(source, f"{path}.params", "latitude, longitude or altitude is missing")
+            missing = all(math.isnan(v) for v in vals[4:] if not math.isfinite(v))  # null: NaN
+            raise fail(source, f"{path}.params", "latitude, longitude or altitude is "
+                       + ("missing" if missing else "not a finite number"))
         items.append((path, it["frame"], it["command"], vals))
     notes = []
     if mis["vehicleType"] != VEHICLE_SUBMARINE:
         notes.append(f"mission.vehicleType {mis['vehicleType']} is not a submarine ({VEHICLE_SUBMARINE})")
-    m = _mission_from_items((float(hp[0]), float(hp[1]), "mission.plannedHomePosition"), items,
+    m = _mission_from_items((json_float(hp[0]), json_float(hp[1]), "mission.plannedHomePosition"), items,
                             source, "qgc-plan", notes)
     return m
 
 
-MAVLINK = Format("mavlink", (".waypoints",), "MAVLink mission items, QGC WPL 110 text (ArduSub)",
-                 write_waypoints, read_waypoints)
-QGC_PLAN = Format("qgc-plan", (".plan",), "QGroundControl .plan JSON (ArduSub)", write_plan, read_plan,
-                  options=("field", "recover"))
+# ---------------------------------------------------------------------- format rules
+#: Commands ArduSub runs in AUTO (FORMATS.md). NAV_TAKEOFF is accepted but silently skipped.
+ARDUSUB_OK = {
+    ML.MAV_CMD_NAV_WAYPOINT, ML.MAV_CMD_NAV_LOITER_UNLIM, ML.MAV_CMD_NAV_LOITER_TURNS,
+    ML.MAV_CMD_NAV_LOITER_TIME, ML.MAV_CMD_NAV_LAND, ML.MAV_CMD_NAV_DELAY, ML.MAV_CMD_DO_SET_SERVO,
+    ML.MAV_CMD_DO_CHANGE_SPEED,
+}
+#: Commands ArduSub rejects ("BAD NAV AltFrame").
+ARDUSUB_REJECTS = {
+    ML.MAV_CMD_NAV_RETURN_TO_LAUNCH: "NAV_RETURN_TO_LAUNCH",
+    ML.MAV_CMD_CONDITION_YAW: "CONDITION_YAW",
+    ML.MAV_CMD_CONDITION_DELAY: "CONDITION_DELAY",
+    ML.MAV_CMD_CONDITION_DISTANCE: "CONDITION_DISTANCE",
+}
+#: Camera commands ArduPilot's mission library runs itself, in any frame, where the firmware has
+#: the camera library; they are accepted only for a vehicle whose payload names its command.
+ARDUSUB_CAMERA = {
+    ML.MAV_CMD_DO_SET_CAM_TRIGG_DIST: "DO_SET_CAM_TRIGG_DIST",
+    ML.MAV_CMD_DO_DIGICAM_CONTROL: "DO_DIGICAM_CONTROL",
+}
+NAV_WITH_POSITION = {
+    ML.MAV_CMD_NAV_WAYPOINT, ML.MAV_CMD_NAV_LOITER_UNLIM, ML.MAV_CMD_NAV_LOITER_TURNS,
+    ML.MAV_CMD_NAV_LOITER_TIME,
+}
+ARDUSUB_FRAMES = set(FRAMES) | {FRAME_MISSION}
+#: The camera commands a mission of these formats switches the camera with, where the
+#: autopilot's camera library runs them (``[payload] mavlink_command``).
+CAMERA_COMMANDS = ("DO_SET_CAM_TRIGG_DIST",)
+
+
+def _speed_before_first_waypoint(items) -> list:
+    """``items``: (seq, command, where) after the home. ArduSub 4.1.2 silently ignores a
+    DO_CHANGE_SPEED before the first NAV_WAYPOINT (the same item after it is applied)."""
+    out = []
+    for seq, command, where in items:
+        if command == CMD_WAYPOINT:
+            break
+        if command == CMD_SPEED:
+            out.append(Finding("ignored_item", WARNING,
+                               f"{where}: DO_CHANGE_SPEED before the first NAV_WAYPOINT is ignored "
+                               "by ArduSub without a message (it flies its default speed); move it "
+                               "after the first waypoint", item=seq))
+    return out
+
+
+def _item_rules(seq, frame, command, params, z, vehicle, where):
+    out = []
+    if command in ARDUSUB_REJECTS:
+        out.append(format_finding(f"{where}: {ARDUSUB_REJECTS[command]} ({command}) is rejected by "
+                                  "ArduSub (BAD NAV AltFrame); remove it (surface with NAV_LAND)",
+                                  seq))
+    elif command == ML.MAV_CMD_NAV_TAKEOFF:
+        out.append(format_finding(f"{where}: NAV_TAKEOFF is silently skipped by ArduSub; remove it",
+                                  seq))
+    elif command in ARDUSUB_CAMERA:
+        if vehicle is not None:
+            out += _camera_rules(seq, command, params, vehicle, where)
+    elif command not in ARDUSUB_OK:
+        out.append(format_finding(f"{where}: command {command} is not one ArduSub runs in AUTO", seq))
+    if command == CMD_SPEED and not (params[0] == 1 and params[2] == -1):
+        out.append(format_finding(f"{where}: DO_CHANGE_SPEED needs param1 = 1 and param3 = -1 for "
+                                  "ArduSub", seq))
+    if frame in (FRAME_GLOBAL_INT, FRAME_RELATIVE_INT):
+        out.append(format_finding(f"{where}: frame {frame} (_INT) is refused by ArduSub 4.0 at "
+                                  "upload; use frame 3", seq))
+    elif frame not in ARDUSUB_FRAMES:
+        out.append(format_finding(f"{where}: frame {frame} is not one ArduSub uses (0, 3, 10)", seq))
+    if frame == FRAME_TERRAIN and vehicle is not None and not vehicle.terrain_frame:
+        out.append(format_finding(f"{where}: frame 10 (terrain altitude) but {vehicle.name}'s "
+                                  "firmware does not support it; write depths (frame 3)", seq))
+    if command in NAV_WITH_POSITION and frame in (FRAME_RELATIVE, FRAME_GLOBAL) and z == 0:
+        out.append(format_finding(f"{where}: z = 0 on an underwater waypoint is read as 'keep "
+                                  "depth' by older ArduSub and 'surface' by newer; give the depth "
+                                  "(negative z) or surface with NAV_LAND", seq))
+    if command in NAV_WITH_POSITION and frame == FRAME_RELATIVE and z > 0:
+        out.append(format_finding(f"{where}: positive z in frame 3 is above the surface; depths "
+                                  "are negative", seq))
+    return out
+
+
+def _camera_rules(seq, command, params, vehicle, where) -> list:
+    """``camera_trigger``: a camera command is accepted at upload and logged in flight by every
+    ArduSub build, but only the autopilot's camera library runs it (the official ArduSub 4.1
+    build has none), and it takes the trigger distance as whole metres toward zero
+    (``AP_Camera::set_trigger_distance(uint32_t)``), so 0.9998 switches triggering off."""
+    payload = getattr(vehicle, "payload", None)
+    name = ARDUSUB_CAMERA[command]
+    control = getattr(payload, "camera_control", None)
+    if control == "autopilot" and payload.mavlink_command != name:
+        return [Finding("camera_trigger", WARNING,
+                        f"{where}: {name} ({command}) is not the camera command {vehicle.name}'s "
+                        f"profile uses ({payload.mavlink_command}): its images are not counted",
+                        item=seq)]
+    if control != "autopilot":
+        why = {None: "its profile has no camera",
+               "interval": "its camera takes images on its own timer",
+               "none": "its profile says the camera is not triggered"}.get(
+            control, f"its camera is switched by {control}")
+        return [Finding("camera_trigger", WARNING,
+                        f"{where}: {name} ({command}) does nothing on {vehicle.name} ({why}; the "
+                        "official ArduSub 4.1 build has no camera library): no image is taken "
+                        "by it", item=seq)]
+    if command != CMD_CAM_TRIGG_DIST:
+        return []
+    written = float(params[0])
+    taken = firmware_trigger_distance_m(written)
+    if written > 0 and taken == 0:
+        return [Finding("camera_trigger", WARNING,
+                        f"{where}: trigger distance {written:g} m is taken as 0 (whole metres), "
+                        "which switches distance triggering off: only "
+                        + ("the one image of param3 is taken" if params[2] == 1 else
+                           "no image is taken")
+                        + "; write at least 1", written, 1.0, item=seq)]
+    if written > 0 and taken != float(np.float32(written)):
+        return [Finding("camera_trigger", WARNING,
+                        f"{where}: trigger distance {written:g} m is taken as {taken:g} m (whole "
+                        f"metres): images {taken:g} m apart", written, taken, item=seq)]
+    return []
+
+
+def lint_waypoints(text: str, vehicle=None, source="mission") -> list:
+    """The findings for the text of a ``.waypoints`` file: where QGroundControl or ArduSub
+    refuses it, ignores an item, or flies it otherwise."""
+    out = []
+    flown = []
+    lines = text.splitlines()
+    if not lines or not lines[0].startswith(HEADER):
+        return [format_finding(f"{source} line 1: first line must be '{HEADER}'")]
+    for n, line in enumerate(lines[1:], start=2):
+        where = f"{source} line {n}"
+        if not line.strip():
+            out.append(format_finding(f"{where}: blank line; QGroundControl rejects the file"))
+            continue
+        if line.lstrip().startswith("#"):
+            out.append(format_finding(f"{where}: comment line; QGroundControl rejects the file"))
+            continue
+        fields = line.split("\t")
+        if len(fields) != 12:
+            out.append(format_finding(f"{where}: {len(fields)} tab-separated fields; 12 are required"))
+            continue
+        try:
+            seq, current, frame, command = (int(float(v)) for v in fields[:4])
+            params = [float(v) for v in fields[4:8]]
+            z = float(fields[10])
+            autocontinue = int(float(fields[11]))
+        except (ValueError, OverflowError):  # OverflowError: int(float("1.0e999"))
+            out.append(format_finding(f"{where}: a field is not a number"))
+            continue
+        if n == 2:
+            if current != 1:
+                out.append(format_finding(f"{where}: the home item (line 0) must have current = 1",
+                                          seq))
+            continue  # the home position is never flown
+        if current != 0:
+            out.append(format_finding(f"{where}: current = 1 only on the home item", seq))
+        if autocontinue != 1:
+            out.append(format_finding(f"{where}: autocontinue must be 1", seq))
+        out += _item_rules(seq, frame, command, params, z, vehicle, where)
+        flown.append((seq, command, where))
+    return out + _speed_before_first_waypoint(flown)
+
+
+PLAN_TOP = ("fileType", "version", "groundStation", "mission", "geoFence", "rallyPoints")
+PLAN_MISSION = ("version", "firmwareType", "vehicleType", "cruiseSpeed", "hoverSpeed",
+                "plannedHomePosition", "items")
+PLAN_ITEM = ("type", "frame", "command", "params", "autoContinue", "doJumpId")
+
+
+def lint_plan(text: str, vehicle=None, source="mission") -> list:
+    """The findings for the text of a QGroundControl ``.plan``, as :func:`lint_waypoints`."""
+    out = []
+    try:
+        obj = json.loads(text)
+    except ValueError as exc:
+        return [format_finding(f"{source}: not valid JSON ({exc})")]
+    for k in PLAN_TOP:
+        if k not in obj:
+            out.append(format_finding(f"{source}: top-level key '{k}' missing; QGroundControl "
+                                      "requires it"))
+    if obj.get("fileType") != "Plan":
+        out.append(format_finding(f"{source}: fileType must be 'Plan'"))
+    mission = obj.get("mission") or {}
+    flown = []
+    for k in PLAN_MISSION:
+        if k not in mission:
+            out.append(format_finding(f"{source}: mission.{k} missing; QGroundControl requires it"))
+    for i, item in enumerate(mission.get("items") or []):
+        where = f"{source} mission.items[{i}]"
+        for k in PLAN_ITEM:
+            if k not in item:
+                out.append(format_finding(f"{where}: key '{k}' missing", i + 1))
+        params = item.get("params") or []
+        if len(params) != 7:
+            out.append(format_finding(f"{where}: {len(params)} params; exactly 7 are required", i + 1))
+            continue
+        try:
+            vals = [float(v) if v is not None else 0.0 for v in params]
+            frame, command = int(item.get("frame", -1)), int(item.get("command", -1))
+        except (TypeError, ValueError, OverflowError):  # OverflowError: an int beyond any float
+            out.append(format_finding(f"{where}: params, frame and command must be numbers", i + 1))
+            continue
+        out += _item_rules(i + 1, frame, command, vals[:4], vals[6], vehicle, where)
+        flown.append((i + 1, command, where))
+    return out + _speed_before_first_waypoint(flown)
+
+
+def _lint_waypoints_file(raw: bytes, vehicle=None, source="mission") -> list:
+    return lint_waypoints(raw.decode("utf-8", errors="replace"), vehicle, source)
+
+
+def _lint_plan_file(raw: bytes, vehicle=None, source="mission") -> list:
+    return lint_plan(raw.decode("utf-8", errors="replace"), vehicle, source)
+
+
+# ---------------------------------------------------------------------- the registry entries
+def sniff_waypoints(head: str) -> bool:
+    """A QGC WPL 110 file: its first line is the header."""
+    return head.startswith("QGC WPL")
+
+
+def sniff_plan(head: str) -> bool:
+    """A QGroundControl plan: a JSON object with its ``fileType``."""
+    return head.startswith("{") and ('"Plan"' in head or '"fileType"' in head)
+
+
+def _waypoints_items_text(home, items, vehicle=None, home_frame=FRAME_GLOBAL) -> str:
+    return waypoints_text(home, items, home_frame=home_frame)
+
+
+def _plan_items_text(home, items, vehicle=None, home_frame=FRAME_GLOBAL) -> str:
+    return plan_text(home, items, vehicle)
+
+
+#: What ArduSub vehicles can have: a camera the autopilot's camera library triggers (the
+#: official ArduSub build has none, so a profile must say), its own timer, or none; items
+#: numbered as the vehicle holds them (the home 0); the vehicle's own waypoint radius.
+_ARDUSUB_CAPABILITIES = dict(
+    family="mavlink", needs_terrain_frame=True,
+    camera_controls=("autopilot", "interval", "none"), camera_default=None,
+    camera_missing_fix='say how the camera is really triggered: "autopilot" (ArduPilot built '
+                       'with the camera library; the official ArduSub 4.1 build has none), '
+                       '"interval" (the camera\'s own timer) or "none"',
+    camera_commands=CAMERA_COMMANDS, numbering_word="item", per_waypoint_tolerance=False,
+    home_is_launch=True, uploadable=True)
+MAVLINK = Format("mavlink", (".waypoints",),  "MAVLink mission items, QGC WPL 110 text (ArduSub)",
+                 write_waypoints, read_waypoints, sniff=sniff_waypoints, lint=_lint_waypoints_file,
+                 depth_precision_m=1e-6, items_text=_waypoints_items_text, order=20,
+                 **_ARDUSUB_CAPABILITIES)
+QGC_PLAN = Format("qgc-plan", (".plan",),  "QGroundControl .plan JSON (ArduSub)", write_plan, read_plan,
+                  options=("field", "recover"), sniff=sniff_plan, lint=_lint_plan_file,
+                  depth_precision_m=1e-6, recovery_point=plan_recovery_point,
+                  geofence=plan_geofence_field, items_text=_plan_items_text,
+                  order=21, **_ARDUSUB_CAPABILITIES)
+
+#: The registry's entries from this module (:mod:`auvmission.formats` finds them).
+REGISTERED = (MAVLINK, QGC_PLAN)

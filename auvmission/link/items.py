@@ -14,9 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, MissionFormatError
+from .. import formats
+from ..core.errors import InputError, MissionFormatError
 from ..formats import mavlink
-from ..io import atomic_write
+from ..core.io import atomic_write
 
 #: Commands whose x/y are a position (sent as integers of 1e-7 degrees).
 NAV = (mavlink.CMD_WAYPOINT, mavlink.CMD_LAND) + mavlink.CMD_LOITERS
@@ -118,19 +119,20 @@ def _items_plan(text, source):
 
 
 def write_items(items, path, vehicle=None, overwrite=False) -> str:
-    """Write what a vehicle holds (item 0 its home) as ``.waypoints`` or ``.plan`` (by the
-    extension), with the writers of :mod:`auvmission.formats.mavlink`; returns the format."""
+    """Write what a vehicle holds (item 0 its home) in the format of the extension of ``path``
+    (``.waypoints`` or ``.plan``: a registered format that holds MAVLink items, its
+    ``items_text``); returns the format."""
     if not items:
         raise MissionFormatError("the vehicle holds no mission (not even a home); nothing to save")
     ext = Path(str(path)).suffix.lower()
     home = (items[0].lat, items[0].lon, items[0].z)
     rest = [(it.frame, it.command, [*it.params, it.lat, it.lon, it.z]) for it in items[1:]]
-    if ext == ".waypoints":
-        text, fmt = mavlink.waypoints_text(home, rest, home_frame=items[0].frame), "mavlink"
-    elif ext == ".plan":
-        text, fmt = mavlink.plan_text(home, rest, vehicle), "qgc-plan"
-    else:
-        raise InputError(f"{path}: save the vehicle's mission as .waypoints or .plan")
+    holders = {e: f for f in formats.FORMATS.values() if f.items_text is not None
+               for e in f.extensions}
+    if ext not in holders:
+        raise InputError(f"{path}: save the vehicle's mission as {' or '.join(holders)}")
+    f = holders[ext]
+    text = f.items_text(home, rest, vehicle, home_frame=items[0].frame)
     with atomic_write(path, overwrite) as fh:
         fh.write(text)
-    return fmt
+    return f.name

@@ -6,10 +6,10 @@ order is answered again), until the vehicle's ``MISSION_ACK``. Download: ``MISSI
 ``MISSION_COUNT``, a ``MISSION_REQUEST_INT`` per item, our ``MISSION_ACK``. Each message waits at
 most ``item_timeout_s`` for its answer and is sent again up to ``retries`` times (the protocol's
 1.5 s and 5); ``MAV_MISSION_INVALID_SEQUENCE`` (the vehicle saw an item it had not asked for yet)
-is not fatal; any other error ACK is (:class:`~auvmission.errors.VehicleRefused`, naming the
-result and the item). No answer at all is a :class:`~auvmission.errors.LinkError`.
+is not fatal; any other error ACK is (:class:`~auvmission.core.errors.VehicleRefused`, naming the
+result and the item). No answer at all is a :class:`~auvmission.core.errors.LinkError`.
 
-A lost link is one :class:`~auvmission.errors.LinkError` and nothing on the terminal, the same
+A lost link is one :class:`~auvmission.core.errors.LinkError` and nothing on the terminal, the same
 words on every transport ("the link to the vehicle on URL was lost after item N (why): check the
 link"). pymavlink prints on its own when a TCP link ends ("EOF on TCP socket" on every read
 that returns nothing, so a closed link floods the terminal until the timeouts run out) and
@@ -28,7 +28,7 @@ import time
 
 from pymavlink import mavutil
 
-from ..errors import InputError, LinkError, VehicleRefused
+from ..core.errors import InputError, LinkError, VehicleRefused
 from .items import Item, item_from_message
 from .urls import FORMS, check_url
 

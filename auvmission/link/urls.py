@@ -13,7 +13,7 @@ import os
 import re
 import stat
 
-from ..errors import InputError, LinkError, MissingDependencyError
+from ..core.errors import InputError, LinkError, MissingDependencyError
 
 #: The network forms, ``PREFIX:HOST:PORT``: pymavlink's UDP and TCP links.
 NETWORK = ("udpin", "udpout", "udp", "tcp", "tcpin")
@@ -35,8 +35,8 @@ def check_url(url: str, baud: int | None = None) -> tuple[str, str]:
     """``(kind, what to open)``: the kind of link ``url`` is (``"udp"``, ``"tcp"``, ``"local"``
     or ``"serial"``) and the URL as pymavlink takes it (its prefix in lower case: pymavlink
     would open ``TCP:host:port`` as UDP); or the error saying what is wrong with it: an
-    :class:`~auvmission.errors.InputError` (exit 2) for a URL that is none of :data:`FORMS`, a
-    :class:`~auvmission.errors.LinkError` (exit 5, a link problem, as no heartbeat is) for a
+    :class:`~auvmission.core.errors.InputError` (exit 2) for a URL that is none of :data:`FORMS`, a
+    :class:`~auvmission.core.errors.LinkError` (exit 5, a link problem, as no heartbeat is) for a
     serial device that is not there."""
     text = str(url).strip()
     if not text:

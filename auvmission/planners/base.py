@@ -12,7 +12,7 @@ are (``solve(ptc)`` returning a ``PlannerStatus``, parameters declared with a ty
   when it says so they return the best path found so far.
 * **Status** (:class:`Status`) says why the planner stopped.
 * **State** of one run lives in a per-run object inside ``_plan``, never on the planner.
-* **Rejections** are counted by the problem's :class:`~auvmission.constraints.Constraints`; the
+* **Rejections** are counted by the problem's :class:`~auvmission.motion.constraints.Constraints`; the
   base class reports those counted during the run (``PlanResult.rejections``).
 * **Checks** (:class:`Checks`): what the shared tests in ``tests/planners/`` run the planner with
   and hold it to, declared by the planner, so the tests keep no table of planners.
@@ -47,8 +47,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from ..errors import InputError, PlanningError
-from ..bounds import MAX_ITERATIONS, MAX_RESTARTS, SEARCH_MEMORY_BYTES, fmt_bytes
+from ..core.errors import InputError, PlanningError
+from ..core.bounds import MAX_ITERATIONS, MAX_RESTARTS, SEARCH_MEMORY_BYTES, fmt_bytes
+from ..limits import REASONS
+from ..motion.legs import incoming_headings
 
 PLANNERS: dict = {}
 
@@ -442,6 +444,7 @@ class Planner:
             result = self._plan(problem, stop, rng)
             if getattr(problem, "recover", None) is not None and len(result.path) >= 2:
                 finish_at_recovery(problem, result)
+            fly_the_turn_arcs(problem, result)
         result.rejections = rejections
         result.timing.setdefault("wall_s", stop.elapsed_s)
         path = np.asarray(result.path, dtype=float).reshape(-1, 2)
@@ -449,16 +452,8 @@ class Planner:
         # is no survey: the same answer as no path at all
         flown = float(np.hypot(*np.diff(path, axis=0).T).sum()) if len(path) >= 2 else 0.0
         if len(path) < 2 or flown < 1e-6:
-            top = result.rejections.most_common(1)
-            if top and top[0][0] == "outside_area":
-                # most paths leave the raster: a longer budget cannot help
-                fix = "a shorter budget (most paths leave the raster) or another start"
-            else:
-                fix = "another start, a longer budget or a vehicle with looser limits"
-            raise PlanningError(
-                f"{self.name}: found no feasible plan "
-                f"(rejections: {fmt_counts(result.rejections)}); try {fix}"
-            )
+            why, fix = why_no_plan(problem, result.rejections)
+            raise PlanningError(f"{self.name}: found no feasible plan ({why}); {fix}")
         result.metrics = problem.evaluate(result.path)
         return result
 
@@ -468,6 +463,48 @@ class Planner:
 
 #: Legs a plan may lose from its end when no checked way back is found from there.
 MAX_BACK_OFF_LEGS = 8
+
+
+#: Times a finished path is cut before a turn arc the checks refuse and finished again.
+MAX_ARC_REPAIRS = 8
+
+
+def fly_the_turn_arcs(problem, result) -> None:
+    """Check ``result``'s finished path with the turn arcs the vehicle flies at its corners (the
+    search leaves them out, :mod:`auvmission.motion.constraints`); where one is refused, cut the
+    path before that leg and finish it again (at the recovery point, when there is one). The
+    cuts are counted in ``result.info["cut_at_turn_arcs"]``."""
+    cons = problem.constraints
+    kinds = list(result.leg_kinds or [])
+    cuts = 0
+    for attempt in range(MAX_ARC_REPAIRS + 1):
+        path = np.asarray(result.path, dtype=float).reshape(-1, 2)
+        if len(path) < 3:
+            break
+        d = np.diff(path, axis=0)
+        along = np.concatenate([[0.0], np.cumsum(np.hypot(d[:, 0], d[:, 1]))[:-1]])
+        # a check of the finished path, not of the search: not recorded as the legs it checked
+        codes = cons.leg_codes(path[:-1], path[1:], incoming_headings(path), along_m=along,
+                               arcs=True, record=False)
+        bad = np.flatnonzero(codes != 0)
+        if bad.size == 0:
+            break
+        if attempt == MAX_ARC_REPAIRS:
+            raise PlanningError(
+                f"the plan's turn arcs at its corners fail the vehicle's checks "
+                f"({REASONS[int(codes[bad[0]]) - 1]}) after {cuts} cuts; try another start, "
+                "a longer budget or a recovery point in gentler terrain")
+        cut = int(bad[0])  # the legs before it pass
+        result.path = path[:cut + 1]
+        if kinds:
+            kinds = kinds[:cut]
+            result.leg_kinds = kinds
+        cuts += 1
+        if getattr(problem, "recover", None) is not None and len(result.path) >= 2:
+            finish_at_recovery(problem, result)
+            kinds = list(result.leg_kinds or [])
+    if cuts:
+        result.info["cut_at_turn_arcs"] = cuts
 
 
 def finish_at_recovery(problem, result) -> None:
@@ -512,9 +549,84 @@ def _single_thread_blas():
 
 
 def fmt_counts(counter) -> str:
+    """``"rise_too_steep 12, turn 3"``, most frequent first; "none" when empty (a message
+    must then say what refused the plan instead: :func:`why_no_plan`)."""
     if not counter:
         return "none"
     return ", ".join(f"{k} {v}" for k, v in counter.most_common())
+
+
+#: The most cells :func:`blocked_site` checks (a random sample of a larger site).
+BLOCKED_SITE_CELLS = 200_000
+
+
+def blocked_site(problem, seed: int = 0) -> str | None:
+    """What refuses every plan on ``problem`` before any leg is tried, in words with the fix,
+    or None: no cell of the site is a safe place to be (the zones, with their clearance and the
+    position uncertainty, cover every flyable cell; or the vehicle's limits), or the recovery
+    point is cut off from the rest of the site. Looked at when a plan fails, to say so instead
+    of the rejection counts of the legs."""
+    cons, b = problem.constraints, problem.bathymetry
+    rows, cols = np.nonzero(b.valid)
+    n = len(rows)
+    if n > BLOCKED_SITE_CELLS:
+        pick = np.random.default_rng(seed).choice(n, BLOCKED_SITE_CELLS, replace=False)
+        rows, cols = rows[pick], cols[pick]
+    if len(rows):
+        x, y = b.rc_to_xy(rows, cols)
+        codes, _ = cons._state_codes(x, y, cons.radius(0.0))
+        if not (codes == 0).any():
+            why = Counter(REASONS[int(c) - 1] for c in codes.ravel())
+            checked = f"{len(rows)} {'sampled ' if n > len(rows) else ''}cells"
+            if why.most_common(1)[0][0] == "inside_no_go_zone":
+                return (f"the no-go zones and the operating area's edge, with the clearance kept "
+                        f"from them (their buffer, then {cons.zone_margin_m:g} m and the "
+                        "position uncertainty), "
+                        f"cover every flyable cell of the site (none of {checked} is clear: "
+                        f"{fmt_counts(why)}); shrink or drop a zone (--avoid), lower "
+                        "--avoid-buffer or give a larger --area")
+            return (f"no cell of the site is a safe place for the vehicle (none of {checked} "
+                    f"passes: {fmt_counts(why)}); check the vehicle profile, --values and the "
+                    "area")
+    router = getattr(problem, "router", None)
+    if getattr(problem, "recover", None) is not None and router is not None \
+            and getattr(router, "dist_to", None) is not None and len(router.nodes):
+        reach = int(np.count_nonzero(np.isfinite(router.dist_to)))
+        if reach <= max(3, 0.02 * len(router.nodes)):
+            return (f"the recovery point is cut off: a checked way to it is known from only "
+                    f"{reach} of the site's {len(router.nodes)} flyable grid points (the "
+                    "vehicle's limits, the zones or the area close it in); move --recover, "
+                    "or the zones")
+    return None
+
+
+def why_no_plan(problem, rejections) -> tuple[str, str]:
+    """``(what refused the plan, what to try)`` for a search that found none: the site
+    itself (:func:`blocked_site`), else the legs' rejection counts (never "rejections: none":
+    a search that counted none refused every candidate before checking a leg)."""
+    blocked = blocked_site(problem)
+    if blocked is not None:
+        why, _, fix = blocked.partition("; ")
+        return why, fix
+    recover = getattr(problem, "recover", None) is not None
+    if not rejections:
+        room = " and back to the recovery point" if recover else ""
+        return (f"no candidate reached the leg checks: each was refused before, the "
+                f"{float(problem.budget_m):g} m budget leaving it no room for the transits from "
+                f"the start{room}", "try a longer --budget, another start"
+                + (" or a recovery point nearer the survey" if recover else ""))
+    top = rejections.most_common(1)[0][0]
+    if top == "outside_operating_area":
+        # most paths leave the raster: a longer budget cannot help
+        fix = "a shorter budget (most paths leave the raster) or another start"
+    elif top == "recovery_position" and recover:
+        fix = ("a longer budget or a recovery point nearer the start (most legs leave no way "
+               "back to it)")
+    elif top == "inside_no_go_zone":
+        fix = "another start, smaller zones or a lower --avoid-buffer (most legs near a zone)"
+    else:
+        fix = "another start, a longer budget or a vehicle with looser limits"
+    return f"rejections: {fmt_counts(rejections)}", "try " + fix
 
 
 def _objective(result) -> float:

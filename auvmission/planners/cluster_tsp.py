@@ -25,7 +25,7 @@ The method of the paper's "Cluster-TSP" section:
    otherwise.
 6. Turns. The route arrives at each node on the heading of its last piece, and the next leg may
    need a sharper turn than the vehicle's turn rule allows (up to a reversal). Such a turn is
-   flown as a manoeuvre (:func:`auvmission.turns.turn_towards`: a polygonal arc of chords the turn check
+   flown as a manoeuvre (:func:`auvmission.motion.turns.turn_towards`: a polygonal arc of chords the turn check
    accepts, the shorter way round when it is flyable, else the other way), which lengthens the
    leg. The budget accounts for it exactly: after a solve, each arc of the route gets the length
    actually flown on it (its manoeuvre included) as its cost and the route is solved again
@@ -79,11 +79,11 @@ import math
 import numpy as np
 from scipy import ndimage
 
-from ..errors import InputError, PlanningError
-from ..legs import angle_diff, split_pieces
+from ..core.errors import InputError, PlanningError
+from ..motion.legs import angle_diff, split_pieces
 from .base import Checks, Param, Planner, PlanResult, Status, register
 from .start import choose_start
-from ..turns import pieces_valid, turn_needed, turn_towards
+from ..motion.turns import pieces_valid, turn_needed, turn_towards
 
 GEOMETRIC_NOTE = (
     "clusters of geometric features are spatially noisy (many small scattered regions); the paper "
@@ -720,10 +720,23 @@ def _trim_to_budget(path, route, leg_of_wp, budget_m, cons=None, pts=None, via=N
     trimmed = []
     leg_of_wp = np.asarray(leg_of_wp, dtype=np.int64)[:max(len(path) - 1, 0)]
     if end_node is not None:
-        while len(route) > 2 and _length(path) > budget_m + 1e-9:
+        # the route is flown again to the recovery point after each drop: a new way, checked
+        # again (a drop may leave a leg the checks refuse)
+        def refused(path):
+            return bool(trimmed) and not cons.path_valid(path)[0]
+
+        while len(route) > 2 and (_length(path) > budget_m + 1e-9 or refused(path)):
             trimmed.append(int(route[-2]))
             route = route[:-2] + route[-1:]
             path, leg_of_wp, _, _, _ = _route_path(cons, pts, route, via, piece_m)
+        if trimmed:
+            ok, fails = cons.path_valid(path)
+            if not ok:  # keep what is flyable; the plan's way back is then laid as any other's
+                cut = int(fails[0][0])  # as the repairs' last resort: the legs before it
+                leg_of_wp = np.asarray(leg_of_wp)
+                route = route[:int(leg_of_wp[cut]) + 1]
+                path = path[:cut + 1]
+                leg_of_wp = leg_of_wp[:cut]
         return path, route, leg_of_wp, trimmed
     while len(route) > 1 and _length(path) > budget_m + 1e-9:
         keep = np.flatnonzero(leg_of_wp < len(route) - 2)

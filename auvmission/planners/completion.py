@@ -38,7 +38,7 @@ import math
 
 import numpy as np
 
-from ..legs import n_steps
+from ..motion.legs import n_steps
 from .toolkit import (AimPool, centre_distances, leg_features, objective_terms,
                       planned_max_turn, wrap)
 

@@ -56,7 +56,7 @@ import math
 
 import numpy as np
 
-from ..reward import farthest_first
+from ..featurespace.reward import farthest_first
 from .base import Checks, Param, Planner, PlanResult, Status, register
 from .completion import complete_path, completion_constraints
 from .start import choose_start, step_length_m

@@ -23,8 +23,8 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..errors import InputError
-from .base import NoFeasibleStart, fmt_counts
+from ..core.errors import InputError
+from .base import NoFeasibleStart, blocked_site, fmt_counts
 from .toolkit import objective_terms, pairwise_distances, unit
 
 #: Headings tried from a candidate start, evenly spaced over the circle.
@@ -120,6 +120,9 @@ def choose_start(problem, rng, n_candidates: int = 200, radius_m: float | None =
         for i in order:
             if leaving_headings(problem, cand[i], rng=rng) >= min_exits:
                 return cand[i].copy()
+    blocked = blocked_site(problem)
+    if blocked is not None:
+        raise NoFeasibleStart(f"no feasible start: {blocked}")
     raise NoFeasibleStart(
         f"no feasible start: from none of {len(cand)} candidate starts can the vehicle fly at "
         f"least {min_exits} of {N_HEADINGS} headings of one {step_length_m(problem):g} m leg "

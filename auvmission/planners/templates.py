@@ -61,16 +61,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError, PlanningError
-from ..legs import n_pieces, sample_legs
-from ..bounds import SAMPLES_PER_BATCH
+from ..core.errors import InputError, PlanningError
+from ..motion.legs import n_pieces, sample_legs
+from ..core.bounds import SAMPLES_PER_BATCH
 from .base import Checks, Param, Planner, PlanResult, Status, register
 from .start import step_length_m
 from .toolkit import objective_terms
 
 SHAPES = ("broad_grid", "lawnmower")
 #: Candidates generated and scored at once (fewer when their samples would exceed
-#: :data:`auvmission.bounds.SAMPLES_PER_BATCH`, see :meth:`TemplatePlacement.batch_size`).
+#: :data:`auvmission.core.bounds.SAMPLES_PER_BATCH`, see :meth:`TemplatePlacement.batch_size`).
 BATCH = 250
 #: Most turns a cut corner may take (a vehicle needing more cannot fly templates).
 MAX_CORNER_TURNS = 12
@@ -468,7 +468,7 @@ class TemplatePlacement(Planner):
     @staticmethod
     def batch_size(problem) -> int:
         """Candidates scored at once: :data:`BATCH`, or fewer so that their samples stay within
-        :data:`~auvmission.bounds.SAMPLES_PER_BATCH`. A template measures at most the budget
+        :data:`~auvmission.core.bounds.SAMPLES_PER_BATCH`. A template measures at most the budget
         and is sampled every ``sample_spacing_m`` with each leg's end (a lawnmower has at most
         one leg per spacing of its length, the cut corners a few more), so a candidate has at
         most ``2 x budget / spacing`` samples and some for its corners."""
@@ -498,7 +498,7 @@ class TemplatePlacement(Planner):
         if problem.start is not None:
             lead = routes.way_from_launch(template[0])
             if lead is None:
-                cons.count(["no_way_back"])
+                cons.count(["recovery_position"])
                 return None, 0
             path, n_in = np.vstack([lead[:-1], template]), len(lead) - 1
         flown = float(np.hypot(*np.diff(path, axis=0).T).sum())
@@ -509,6 +509,6 @@ class TemplatePlacement(Planner):
             return None, 0
         if problem.recover is not None:
             if flown + float(routes.to_go(path[-1:])[0]) > problem.budget_m:
-                cons.count(["no_way_back"])
+                cons.count(["recovery_position"])
                 return None, 0
         return path, n_in

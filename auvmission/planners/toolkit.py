@@ -1,19 +1,19 @@
 """The planners' toolkit: what every planner needs, written once.
 
-* **Leg validity** goes through the problem's :class:`~auvmission.constraints.Constraints`
+* **Leg validity** goes through the problem's :class:`~auvmission.motion.constraints.Constraints`
   (``motion_valid`` for one leg, ``legs_valid`` for many independent legs, ``leg_codes`` to probe
   without counting); :func:`pieces_valid` checks long legs flown in pieces.
-* **Sampling** along legs: :func:`auvmission.legs.sample_legs` (re-exported) and
+* **Sampling** along legs: :func:`auvmission.motion.legs.sample_legs` (re-exported) and
   :func:`leg_features`, the whitened features along many legs in one lookup.
 * **Rewards**: :class:`AimPool`, the seeded pool of state-valid locations whose farthest-first
   reward against everything collected so far is kept current (one
-  :class:`~auvmission.reward.NearestTracker`), and :func:`centre_distances`, the distance of
+  :class:`~auvmission.featurespace.reward.NearestTracker`), and :func:`centre_distances`, the distance of
   each k-means centre to the nearest of some features (the terms of M_K).
 * **Collected before** (earlier dives of a campaign): :meth:`AimPool.draw` seeds every pool
   with the problem's ``collected`` features, and :func:`objective_terms` gives the centres, the
   floor their distances start from and their weights, so that every planner's M_K (and the
   objective it ranks by) counts what was collected before.
-* **Angles**: :func:`auvmission.legs.wrap`, :func:`~auvmission.legs.clamp_turn` and
+* **Angles**: :func:`auvmission.motion.legs.wrap`, :func:`~auvmission.motion.legs.clamp_turn` and
   :func:`planned_max_turn`, the sharpest turn a planner asks for on a leg: the constraints'
   limit less a relative :data:`TURN_MARGIN`, so rounding never fails a planned turn.
 """
@@ -24,9 +24,9 @@ import math
 
 import numpy as np
 
-from ..legs import angle_diff, clamp_turn, sample_legs, unit, wrap
-from ..reward import NearestTracker
-from ..turns import TURN_MARGIN, pieces_valid
+from ..motion.legs import angle_diff, clamp_turn, sample_legs, unit, wrap
+from ..featurespace.reward import NearestTracker
+from ..motion.turns import TURN_MARGIN, pieces_valid
 
 __all__ = ["AimPool", "TURN_MARGIN", "angle_diff", "centre_distances", "clamp_turn",
            "leg_features", "objective_terms", "pieces_valid", "planned_max_turn", "sample_legs",
@@ -83,7 +83,7 @@ def pairwise_distances(a, b) -> np.ndarray:
 class AimPool:
     """A seeded pool of state-valid locations with features, and the farthest-first reward of
     each against the features collected so far (squared, kept current by one fast
-    :class:`~auvmission.reward.NearestTracker`), from which the planners draw their aims."""
+    :class:`~auvmission.featurespace.reward.NearestTracker`), from which the planners draw their aims."""
 
     def __init__(self, xy, z):
         self.xy = np.asarray(xy, dtype=float).reshape(-1, 2)
@@ -137,7 +137,7 @@ class AimPool:
 
 
 def turn_towards_bearing(bearing: float, heading: float, max_turn: float) -> float:
-    """:func:`~auvmission.legs.clamp_turn` then :func:`~auvmission.legs.wrap`: the heading a
+    """:func:`~auvmission.motion.legs.clamp_turn` then :func:`~auvmission.motion.legs.wrap`: the heading a
     planner steers when it wants ``bearing`` after arriving on ``heading``."""
     return wrap(clamp_turn(bearing, heading, max_turn))
 

@@ -17,14 +17,15 @@ import math
 
 import numpy as np
 
-from ..errors import InputError, PlanningError
-from ..legs import n_pieces, n_steps
-from ..bounds import SAMPLES_PER_BATCH
-from .base import Checks, Param, Planner, PlanResult, Status, fmt_counts, register
+from ..core.errors import InputError, PlanningError
+from ..motion.legs import n_pieces, n_steps
+from ..core.bounds import SAMPLES_PER_BATCH
+from .base import (Checks, Param, Planner, PlanResult, Status, blocked_site, fmt_counts,
+                   register)
 from .start import step_length_m
 
 #: Lines drawn and checked together (fewer when their samples would exceed
-#: :data:`auvmission.bounds.SAMPLES_PER_BATCH`).
+#: :data:`auvmission.core.bounds.SAMPLES_PER_BATCH`).
 BATCH = 128
 #: Default number of lines tried before giving up.
 MAX_TRIES = 4000
@@ -134,7 +135,7 @@ def _transects_with_return(problem, rng, max_tries, stop):
             u = np.array([math.sin(bearing), math.cos(bearing)])
             fits = lengths + routes.to_go(p0[None, :] + lengths[:, None] * u) <= budget
             if not fits.any():
-                c.count(["no_way_back"])
+                c.count(["recovery_position"])
                 continue
             wp = _line_waypoints(p0, bearing, float(lengths[int(np.argmax(fits))]), leg)
             valid, failures = c.path_valid(wp)
@@ -174,6 +175,9 @@ class RandomTransect(Planner):
                                                  start=problem.start, stop=stop)
         if not paths:
             status = "time limit reached" if stop.timed_out() else "failed"
+            blocked = blocked_site(problem)
+            if blocked is not None:
+                raise PlanningError(f"transect: no straight line fits: {blocked}")
             raise PlanningError(
                 f"transect: no straight line of {problem.budget_m:g} m fits the area under the "
                 f"vehicle's limits in {tries} tries ({status}; rejections: {fmt_counts(why)}); "

@@ -9,8 +9,8 @@ import pytest
 from lxml import etree
 
 from auvmission import formats
-from auvmission.bathymetry import Bathymetry
-from auvmission.plan import SurveyPlan
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.planners.plan import SurveyPlan
 
 from cli_helpers import CROP, assert_clean_error, run
 

@@ -12,8 +12,8 @@ from lxml import etree
 from lxml import html as lxml_html
 from pymavlink import mavwp
 
-from auvmission.bathymetry import Bathymetry
-from auvmission.geo import to_lonlat
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.core.geo import to_lonlat
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -12,10 +12,10 @@ import pytest
 from cli_helpers import ROOT, assert_clean_error, run
 
 from auvmission import formats
-from auvmission.bathymetry import Bathymetry
-from auvmission.geo import from_lonlat, to_lonlat
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.core.geo import from_lonlat, to_lonlat
 from auvmission.pipeline import parse_point
-from auvmission.plan import SurveyPlan
+from auvmission.planners.plan import SurveyPlan
 
 sys.path.insert(0, str(ROOT / "tests" / "link"))
 from ardusub_responder import ArduSubResponder, free_udp_port  # noqa: E402
@@ -116,7 +116,7 @@ def test_unusable_dive_end_options_are_one_line(demo):
     base = ("validate", demo["dive"], "--bathy", SAMPLE, "--vehicle", "sparus2")
     assert_clean_error(run(*base, "--recover", "launch"), "--recover launch needs a --launch")
     assert_clean_error(run(*base, "--recover", BOAT, "--recover-radius", -1),
-                       "--recover-radius -1.0", ">= 0")
+                       "--recover-radius -1.0", "> 0")
     assert_clean_error(run(*base, "--recover-radius", 10), "--recover-radius applies")
     assert_clean_error(run(*base, "--launch", "42.2"), "--launch '42.2'", "two numbers")
 

@@ -7,7 +7,7 @@ import json
 import numpy as np
 from cli_helpers import CROP, assert_clean_error, run
 
-from auvmission.bathymetry import Bathymetry
+from auvmission.terrain.bathymetry import Bathymetry
 from auvmission.evaluate.campaign import compare_one_and_two_dives, default_candidates
 from auvmission.pipeline import build_problem
 

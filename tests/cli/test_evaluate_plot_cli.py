@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from auvmission.plan import SurveyPlan
-from auvmission.synthetic import make_site
+from auvmission.planners.plan import SurveyPlan
+from auvmission.terrain.synthetic import make_site
 from cli_helpers import assert_clean_error, run
 
 
@@ -114,9 +114,9 @@ def test_plot_plan(site, plan_file, tmp_path, extra):
 
 def test_plot_mission_file(site, plan_file, tmp_path):
     from auvmission import formats
-    from auvmission.bathymetry import Bathymetry
-    from auvmission.mission import Mission
-    from auvmission.vehicle import load_vehicle
+    from auvmission.terrain.bathymetry import Bathymetry
+    from auvmission.mission.model import Mission
+    from auvmission.vehicle.profile import load_vehicle
 
     _, bathy_path, _ = site
     bathy = Bathymetry.open(bathy_path)

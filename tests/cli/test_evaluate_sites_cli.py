@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from auvmission.synthetic import make_site
+from auvmission.terrain.synthetic import make_site
 from cli_helpers import CROP, assert_clean_error, run
 
 FAST = ["--planners", "templates,rrt", "--runs", "2", "--iterations", "15", "--restarts", "1",

@@ -21,11 +21,11 @@ from lxml import etree
 from pymavlink import mavutil, mavwp
 
 from auvmission import formats
-from auvmission.bathymetry import Bathymetry
+from auvmission.terrain.bathymetry import Bathymetry
 from auvmission.cli.main import cli
-from auvmission.geo import from_lonlat, to_lonlat
-from auvmission.plan import SurveyPlan
-from auvmission.synthetic import make_site
+from auvmission.core.geo import from_lonlat, to_lonlat
+from auvmission.planners.plan import SurveyPlan
+from auvmission.terrain.synthetic import make_site
 
 M = mavutil.mavlink
 ROOT = Path(__file__).resolve().parents[2]
@@ -204,8 +204,9 @@ def test_one_step_export_takes_every_planning_option_plan_takes(crop, tmp_path):
 @pytest.mark.parametrize("vehicle, name, extra, expected", [
     ("bluerov2", "d.xml", ["--format", "csv"], "csv"),        # --format beats the extension
     ("sparus2", "d.csv", ["--format", "cola2-v1"], "cola2-v1"),
-    ("bluerov2", "d.xml", [], "cola2"),                       # the extension beats the vehicle
-    ("sparus2", "d.plan", [], "qgc-plan"),
+    ("bluerov2", "d.plan", [], "qgc-plan"),                   # the extension beats the vehicle
+    # another software family's format only when given and forced (plausibility tests)
+    ("sparus2", "d.plan", ["--format", "qgc-plan", "--force"], "qgc-plan"),
     ("bluerov2", "d.mission", [], "mavlink"),                 # else the vehicle's default
     ("sparus2", "d.mission", [], "cola2"),
 ])
@@ -245,10 +246,13 @@ def test_bluerov2_waypoints_load_with_pymavlink(plan_file, crop, tmp_path):
 def test_sparus2_to_mavlink_defaults_to_depth_mode(plan_file, crop, tmp_path):
     # sparus2 flies altitude legs in COLA2, but has no MAVLink terrain frame: the default
     # vertical mode for a .waypoints file is depth, and asking for altitude is refused.
+    # (a MAVLink file for a COLA2 vehicle is written only when given and forced)
     out = tmp_path / "s.waypoints"
-    assert_ok(run("export", plan_file, "--bathy", crop, "--vehicle", "sparus2", "-o", out))
+    forced = ("--format", "mavlink", "--force")
+    assert_ok(run("export", plan_file, "--bathy", crop, "--vehicle", "sparus2", *forced,
+                  "-o", out))
     assert {w.mode for w in formats.read(out).waypoints} == {"surface", "depth"}
-    res = run("export", plan_file, "--bathy", crop, "--vehicle", "sparus2",
+    res = run("export", plan_file, "--bathy", crop, "--vehicle", "sparus2", *forced,
               "--vertical-mode", "altitude", "-o", tmp_path / "a.waypoints")
     assert_refused(res, 2, "terrain frame 10")
     assert not (tmp_path / "a.waypoints").exists()
@@ -383,7 +387,8 @@ def _the_plan(bathy, plan_file, folder):
 
 
 @pytest.mark.parametrize("make, args, needle", [
-    (_the_plan, ["--vehicle", "bluerov2", "--vertical-mode", "altitude"], "cannot fly altitude"),
+    (_the_plan, ["--vehicle", "bluerov2", "--vertical-mode", "altitude", "--format", "mavlink"],
+     "cannot fly altitude"),
     (_plan_in_epsg32618, ["--vehicle", "sparus2"], "differs from the bathymetry"),
     (_empty_plan, ["--vehicle", "sparus2"], "fewer than 2 waypoints"),
     (_the_plan, ["--vehicle", "sparus2", "--format", "dxf"], "unknown mission format 'dxf'"),

@@ -12,9 +12,9 @@ import pytest
 from cli_helpers import CROP, assert_clean_error, run
 from lxml import etree
 
-from auvmission.bathymetry import Bathymetry
-from auvmission.geo import to_lonlat
-from auvmission.plan import SurveyPlan
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.core.geo import to_lonlat
+from auvmission.planners.plan import SurveyPlan
 
 
 @pytest.fixture(scope="module")
@@ -161,7 +161,7 @@ def test_launch_on_land_is_refused_with_the_nearest_flyable_point(site, tmp_path
     res = run("plan", CROP, "--vehicle", "sparus2", "--budget", 500, "--launch",
               f"{site['x0'] + 600},{site['y0'] + 600}", "--avoid", site["zones"],
               "-o", tmp_path / "p.geojson")
-    assert_clean_error(res, "in_no_go_zone", "nearest flyable point")
+    assert_clean_error(res, "inside_no_go_zone", "nearest flyable point")
     assert not (tmp_path / "p.geojson").exists()
 
 
@@ -200,7 +200,7 @@ def plan_dive(site):
 def test_plan_export_writes_area_and_zones_as_its_geofence(site, dive, plan_dive, bathy):
     from shapely.geometry import Polygon
 
-    from auvmission.field import read_area, read_zones
+    from auvmission.motion.field import read_area, read_zones
 
     out, res = plan_dive
     assert res.exit_code == 0, res.output
@@ -260,7 +260,7 @@ def test_validate_checks_a_plan_against_its_own_geofence(site, plan_dive, bathy,
 def test_area_holes_are_written_as_exclusion_polygons(bathy):
     from shapely.geometry import Polygon
 
-    from auvmission.field import FieldGeometry, Zone, qgc_geofence
+    from auvmission.motion.field import FieldGeometry, Zone, qgc_geofence
 
     x0, y0, _, _ = bathy.bounds
     outer = box(x0 + 50, y0 + 50, 800, 800)

@@ -12,9 +12,9 @@ import rasterio
 from affine import Affine
 from rasterio.warp import Resampling, calculate_default_transform, reproject
 
-from auvmission.bathymetry import Bathymetry
-from auvmission.features.geometric import NAMES, geometric_features
-from auvmission.features.raster import FeatureRaster
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.terrain.features.geometric import NAMES, geometric_features
+from auvmission.terrain.features.raster import FeatureRaster
 from cli_helpers import assert_clean_error, run
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -242,7 +242,7 @@ def test_model_options_need_the_encoded_kind(tmp_path):
 
 
 def test_encoded_kind_needs_a_model_or_training(tmp_path):
-    pytest.importorskip("auvmission.features.encoded")
+    pytest.importorskip("auvmission.terrain.features.encoded")
     pytest.importorskip("torch")
     assert_clean_error(run("features", CROP, "-o", tmp_path / "f.tif", "--kind", "encoded"),
                        "--model", "--train")

@@ -46,7 +46,7 @@ def crash(*_, **__):
 @pytest.fixture
 def info_crashes(monkeypatch):
     """`info` meets a bug: the raster's reader raises something no one expected."""
-    from auvmission.bathymetry import Bathymetry
+    from auvmission.terrain.bathymetry import Bathymetry
 
     monkeypatch.setattr(Bathymetry, "open", crash)
     monkeypatch.delenv(common.DEBUG_ENV, raising=False)
@@ -87,7 +87,7 @@ def test_a_crash_in_validate_is_not_its_verdict(monkeypatch, tmp_path):
     from conftest import export_bluerov2_dive
 
     dive = export_bluerov2_dive(CROP, tmp_path)
-    monkeypatch.setattr("auvmission.validate.validate_file",
+    monkeypatch.setattr("auvmission.predive.validate.validate_file",
                         lambda *a, **k: (_ for _ in ()).throw(RuntimeError("boom\nsecond line")))
     res = run("validate", dive, "--bathy", CROP, "--vehicle", "bluerov2")
     one_line(res, 70, "unexpected RuntimeError: boom second line", "`auvmission validate`")
@@ -95,7 +95,7 @@ def test_a_crash_in_validate_is_not_its_verdict(monkeypatch, tmp_path):
 
 
 def test_a_long_message_is_shortened(monkeypatch):
-    from auvmission.bathymetry import Bathymetry
+    from auvmission.terrain.bathymetry import Bathymetry
 
     def long(*_, **__):
         raise ValueError("x" * 5000)
@@ -106,7 +106,7 @@ def test_a_long_message_is_shortened(monkeypatch):
 
 
 def test_a_library_exception_names_its_module(monkeypatch):
-    from auvmission.bathymetry import Bathymetry
+    from auvmission.terrain.bathymetry import Bathymetry
 
     class Odd(Exception):
         pass
@@ -117,7 +117,7 @@ def test_a_library_exception_names_its_module(monkeypatch):
 
 
 def test_a_file_the_system_refuses_is_exit_74(monkeypatch):
-    from auvmission.bathymetry import Bathymetry
+    from auvmission.terrain.bathymetry import Bathymetry
 
     def refused(*_, **__):
         raise PermissionError(13, "Permission denied", "/data/site.tif")
@@ -127,7 +127,7 @@ def test_a_file_the_system_refuses_is_exit_74(monkeypatch):
 
 
 def test_an_os_error_naming_no_file_is_a_fault(monkeypatch):
-    from auvmission.bathymetry import Bathymetry
+    from auvmission.terrain.bathymetry import Bathymetry
 
     monkeypatch.setattr(Bathymetry, "open",
                         lambda *a, **k: (_ for _ in ()).throw(OSError("nothing was written")))
@@ -135,7 +135,7 @@ def test_an_os_error_naming_no_file_is_a_fault(monkeypatch):
 
 
 def test_ctrl_c_keeps_130(monkeypatch):
-    from auvmission.bathymetry import Bathymetry
+    from auvmission.terrain.bathymetry import Bathymetry
 
     monkeypatch.setattr(Bathymetry, "open",
                         lambda *a, **k: (_ for _ in ()).throw(KeyboardInterrupt()))
@@ -145,7 +145,7 @@ def test_ctrl_c_keeps_130(monkeypatch):
 
 
 def test_sigterm_is_143_and_the_handler_is_put_back(monkeypatch):
-    from auvmission.bathymetry import Bathymetry
+    from auvmission.terrain.bathymetry import Bathymetry
 
     def killed(*_, **__):
         os.kill(os.getpid(), signal.SIGTERM)

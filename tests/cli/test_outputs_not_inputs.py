@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from cli_helpers import CROP, assert_clean_error, run
 
-from auvmission.bathymetry import Bathymetry
+from auvmission.terrain.bathymetry import Bathymetry
 from auvmission.cli.common import check_outputs
-from auvmission.errors import InputError
-from auvmission.plan import SurveyPlan
+from auvmission.core.errors import InputError
+from auvmission.planners.plan import SurveyPlan
 
 
 @pytest.fixture

@@ -14,7 +14,7 @@ from affine import Affine
 from cli_helpers import CROP, assert_clean_error, run
 from pymavlink import mavwp
 
-from auvmission.plan import SurveyPlan
+from auvmission.planners.plan import SurveyPlan
 
 
 @pytest.fixture(scope="module")

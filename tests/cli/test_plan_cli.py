@@ -8,8 +8,8 @@ import pytest
 from click.testing import CliRunner
 
 from auvmission.cli.main import cli
-from auvmission.plan import SurveyPlan
-from auvmission.synthetic import make_site
+from auvmission.planners.plan import SurveyPlan
+from auvmission.terrain.synthetic import make_site
 
 
 @pytest.fixture(scope="module")
@@ -137,7 +137,7 @@ def test_shared_options_are_declared_once_in_common():
 @pytest.fixture(scope="module")
 def centre(site_files):
     """(lat, lon) and (E, N) of the synthetic site's centre."""
-    from auvmission.bathymetry import Bathymetry
+    from auvmission.terrain.bathymetry import Bathymetry
 
     b = Bathymetry.open(site_files[0])
     x0, y0, x1, y1 = b.bounds

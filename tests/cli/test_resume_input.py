@@ -10,7 +10,7 @@ import json
 import pytest
 from cli_helpers import CROP, assert_clean_error, run
 
-from auvmission.errors import InputError
+from auvmission.core.errors import InputError
 from auvmission.evaluate.journal import KIND, Journal
 from auvmission.evaluate.records import BaselineRecord, RunRecord, TransectRecord
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from click.testing import CliRunner
 
 from auvmission.cli.main import cli
-from auvmission.vehicle import load_vehicle
+from auvmission.vehicle.profile import load_vehicle
 
 
 def test_vehicles_lists_profiles():

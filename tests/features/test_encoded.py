@@ -10,10 +10,10 @@ from affine import Affine
 
 torch = pytest.importorskip("torch", reason="learned features need the 'learned' extra (torch)")
 
-from auvmission.bathymetry import Bathymetry  # noqa: E402
-from auvmission.errors import (  # noqa: E402
+from auvmission.terrain.bathymetry import Bathymetry  # noqa: E402
+from auvmission.core.errors import (  # noqa: E402
     FeatureError, InputError, MissingDependencyError, ModelError, OutputExistsError)
-from auvmission.features import encoded as enc  # noqa: E402
+from auvmission.terrain.features import encoded as enc  # noqa: E402
 
 TINY = enc.EncoderConfig(patch_size=11, conv_channels=(4, 8), fc_units=16, latent_dim=4)
 TRAIN = dict(epochs=6, n_patches=1200, batch_size=64, progress=False)
@@ -251,7 +251,7 @@ def test_missing_torch_gives_install_hint(monkeypatch, bathy):
 
 def test_package_imports_without_torch():
     code = ("import sys; sys.modules['torch'] = None; import auvmission, "
-            "auvmission.features, auvmission.features.encoded as e; "
+            "auvmission.terrain.features, auvmission.terrain.features.encoded as e; "
             "print(e.EncoderConfig().n_bands)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr

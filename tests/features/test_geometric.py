@@ -7,12 +7,12 @@ import pytest
 import rasterio
 from affine import Affine
 
-from auvmission.bathymetry import Bathymetry
-from auvmission.errors import BathymetryError, OutputExistsError
-from auvmission.features.geometric import (
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.core.errors import BathymetryError, OutputExistsError
+from auvmission.terrain.features.geometric import (
     NAMES, geometric_arrays, geometric_features, write_geometric_tiled,
 )
-from auvmission.features.raster import FeatureRaster
+from auvmission.terrain.features.raster import FeatureRaster
 
 DATA = Path(__file__).resolve().parent.parent / "data"
 CROP = DATA / "duxbury_hull_5m_200x200.tif"
@@ -185,7 +185,7 @@ def test_tiny_grids():
 
 
 def test_result_does_not_depend_on_threads_or_strips(monkeypatch):
-    import auvmission.features.geometric as g
+    import auvmission.terrain.features.geometric as g
 
     rng = np.random.default_rng(0)
     depth = 40 + np.cumsum(rng.normal(0, 0.3, (90, 70)), axis=0)
@@ -359,7 +359,7 @@ def test_other_compressions_are_lossless(tmp_path, compress):
 
 
 def test_unknown_compression_is_refused_before_writing(tmp_path):
-    from auvmission.errors import FeatureError
+    from auvmission.core.errors import FeatureError
 
     with pytest.raises(FeatureError, match="compression"):
         write_geometric_tiled(CROP, tmp_path / "f.tif", progress=False, compress="jpeg")
@@ -381,7 +381,7 @@ def test_save_writes_the_same_layout_and_values(tmp_path, crop_features):
 # ---------------------------------------------------------------------- compiled passes
 def _force(monkeypatch, compiled_on: bool):
     """Run the compiled passes on every grid (or none), whatever its size."""
-    from auvmission.features import compiled
+    from auvmission.terrain.features import compiled
 
     if compiled_on:
         monkeypatch.setattr(compiled, "MIN_CELLS", 0)
@@ -402,7 +402,7 @@ def _awkward_depths(dtype):
 
 
 needs_numba = pytest.mark.skipif(
-    not __import__("auvmission.features.compiled", fromlist=["x"]).AVAILABLE,
+    not __import__("auvmission.terrain.features.compiled", fromlist=["x"]).AVAILABLE,
     reason="numba is not installed")
 
 
@@ -452,7 +452,7 @@ def test_compiled_streaming_equals_numpy_streaming(tmp_path, monkeypatch):
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 @pytest.mark.parametrize("nodata", [-9999.0, None, float("nan"), 0.1, -1e40])
 def test_compiled_scan_counts_equal_numpy(dtype, nodata):
-    from auvmission.features import geometric as g
+    from auvmission.terrain.features import geometric as g
 
     rng = np.random.default_rng(3)
     a = rng.normal(-10, 30, (40, 50)).astype(dtype)
@@ -476,7 +476,7 @@ def test_compiled_scan_counts_equal_numpy(dtype, nodata):
 def test_compiled_passes_are_used_where_they_pay(monkeypatch):
     import sys
 
-    from auvmission.features import compiled
+    from auvmission.terrain.features import compiled
 
     monkeypatch.setattr(compiled, "AVAILABLE", False)
     assert not compiled.use_for(10 ** 9)

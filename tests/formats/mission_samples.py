@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from auvmission.geo import to_lonlat
-from auvmission.mission import Mission, MissionWaypoint
+from auvmission.core.geo import to_lonlat
+from auvmission.mission.model import Mission, MissionWaypoint
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "missions"
 CRS = "EPSG:32619"

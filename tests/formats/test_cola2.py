@@ -5,9 +5,9 @@ import pytest
 from lxml import etree
 
 from auvmission import formats
-from auvmission.errors import MissionFormatError
+from auvmission.core.errors import MissionFormatError
 from auvmission.formats import cola2
-from auvmission.vehicle import ActionSpec, load_vehicle
+from auvmission.vehicle.profile import ActionSpec, load_vehicle
 
 from mission_samples import DATA, assert_same_mission, random_mission
 

@@ -4,7 +4,7 @@ import io
 import pytest
 
 from auvmission import formats
-from auvmission.errors import InputError, MissionFormatError
+from auvmission.core.errors import InputError, MissionFormatError
 from auvmission.formats import csv as mcsv
 
 from mission_samples import DATA, assert_same_mission, random_mission

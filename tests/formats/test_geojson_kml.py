@@ -4,7 +4,7 @@ import pytest
 from lxml import etree
 
 from auvmission import formats
-from auvmission.errors import MissionFormatError
+from auvmission.core.errors import MissionFormatError
 from auvmission.formats import geojson, kml
 
 from mission_samples import assert_same_mission, random_mission
@@ -90,7 +90,7 @@ def test_kml_reader_errors_name_the_line():
 
 
 def test_map_formats_are_never_refused_for_a_vehicle():
-    from auvmission.vehicle import load_vehicle
+    from auvmission.vehicle.profile import load_vehicle
     m = random_mission(4, modes=("altitude",))
     for fmt in ("geojson", "kml"):
         formats.check_vehicle_can_take(m, fmt, load_vehicle("bluerov2"))

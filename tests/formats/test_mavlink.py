@@ -6,9 +6,9 @@ import pytest
 from pymavlink import mavutil, mavwp
 
 from auvmission import formats
-from auvmission.errors import MissionFormatError, VehicleError
+from auvmission.core.errors import MissionFormatError, VehicleError
 from auvmission.formats import mavlink
-from auvmission.vehicle import load_vehicle
+from auvmission.vehicle.profile import load_vehicle
 
 from mission_samples import DATA, assert_same_mission, random_mission
 

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from pymavlink import mavutil
 
-from auvmission.bathymetry import Bathymetry
+from auvmission.terrain.bathymetry import Bathymetry
 from auvmission.formats import lint, mavlink
-from auvmission.validate import validate
-from auvmission.vehicle import load_vehicle
+from auvmission.predive.validate import validate
+from auvmission.vehicle.profile import load_vehicle
 
 from mission_samples import random_mission
 
@@ -61,7 +61,7 @@ def test_ardusub_missions_turn_at_the_profiles_radius_not_param2(crop_path, tmp_
                     .replace('name = "bluerov2"', 'name = "slowturn"'))
     veh = load_vehicle(str(slow))
     x0, y0, _, _ = b.bounds
-    from auvmission.geo import to_lonlat
+    from auvmission.core.geo import to_lonlat
 
     pts = np.array([[x0 + 300, y0 + 300], [x0 + 400, y0 + 300], [x0 + 400, y0 + 400]])
     lon, lat = to_lonlat(b.crs, pts[:, 0], pts[:, 1])

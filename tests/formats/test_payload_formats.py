@@ -8,10 +8,10 @@ from lxml import etree
 from pymavlink import mavutil, mavwp
 
 from auvmission import formats
-from auvmission.errors import MissionFormatError
+from auvmission.core.errors import MissionFormatError
 from auvmission.formats import lint
-from auvmission.payload import leg_imaging, trigger_spacing_m
-from auvmission.vehicle import load_vehicle
+from auvmission.vehicle.payload import leg_imaging, trigger_spacing_m
+from auvmission.vehicle.profile import load_vehicle
 
 from mission_samples import DATA, assert_same_mission, random_mission
 

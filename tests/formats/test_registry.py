@@ -3,8 +3,8 @@ import dataclasses
 import pytest
 
 from auvmission import formats
-from auvmission.errors import InputError, MissionFormatError, OutputExistsError, VehicleError
-from auvmission.vehicle import load_vehicle
+from auvmission.core.errors import InputError, MissionFormatError, OutputExistsError, VehicleError
+from auvmission.vehicle.profile import load_vehicle
 
 from mission_samples import DATA, assert_same_mission, random_mission
 
@@ -97,6 +97,6 @@ def test_read_errors(tmp_path):
 
 def test_vehicle_formats_are_the_registry_formats_vehicles_load():
     from auvmission import formats
-    from auvmission.vehicle import KNOWN_FORMATS
+    from auvmission.vehicle.profile import KNOWN_FORMATS
 
     assert set(KNOWN_FORMATS) == {n for n, f in formats.FORMATS.items() if f.vehicle_loads}

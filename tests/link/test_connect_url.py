@@ -12,7 +12,7 @@ from click.testing import CliRunner
 from conftest import export_bluerov2_dive
 
 from auvmission.cli.main import cli
-from auvmission.errors import InputError, LinkError
+from auvmission.core.errors import InputError, LinkError
 from auvmission.link.protocol import Link
 from auvmission.link.urls import check_url
 

@@ -16,7 +16,7 @@ from click.testing import CliRunner
 from conftest import export_bluerov2_dive
 
 from auvmission.cli.main import cli
-from auvmission.errors import LinkError
+from auvmission.core.errors import LinkError
 from auvmission.link import protocol
 from auvmission.link.items import read_items
 from auvmission.link.protocol import Link

@@ -13,7 +13,7 @@ from conftest import export_bluerov2_dive
 from pymavlink import mavutil, mavwp
 
 from auvmission.cli.main import cli
-from auvmission.errors import LinkError
+from auvmission.core.errors import LinkError
 from auvmission.link.compare import ardusub_normalised, differences
 from auvmission.link.items import read_items
 from auvmission.link.protocol import Link

@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from auvmission.legs import angle_diff, incoming_headings
+from auvmission.motion.legs import angle_diff, incoming_headings
 from auvmission.pipeline import build_problem
 from auvmission.planners import Termination, get_planner, planner_names
 from auvmission.planners.rrt import InfoRRT
-from auvmission.synthetic import make_site
+from auvmission.terrain.synthetic import make_site
 
 
 def unchecked_legs(passed, path):
@@ -60,7 +60,10 @@ class _Sloppy(InfoRRT):
 
     def _plan(self, problem, stop, rng):
         res = super()._plan(problem, stop, rng)
-        res.path = np.vstack([res.path, res.path[-1] + [1.0, 1.0]])
+        # 1 m straight on: a leg every check passes (the finished path's check with the turn
+        # arcs keeps it), which the search never checked
+        u = (res.path[-1] - res.path[-2]) / np.hypot(*(res.path[-1] - res.path[-2]))
+        res.path = np.vstack([res.path, res.path[-1] + u])
         return res
 
 

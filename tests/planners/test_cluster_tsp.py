@@ -11,16 +11,16 @@ import math
 import numpy as np
 import pytest
 
-from auvmission.constraints import REASONS
-from auvmission.errors import InputError
-from auvmission.features.geometric import geometric_features
+from auvmission.motion.constraints import REASONS
+from auvmission.core.errors import InputError
+from auvmission.terrain.features.geometric import geometric_features
 from auvmission.planners import cluster_tsp
 from auvmission.planners.base import Status
 from auvmission.planners.base import Termination, get_planner
-from auvmission.problem import SurveyProblem
-from auvmission.space import FeatureSpace
-from auvmission.synthetic import make_site
-from auvmission.vehicle import load_vehicle
+from auvmission.planners.problem import SurveyProblem
+from auvmission.featurespace.space import FeatureSpace
+from auvmission.terrain.synthetic import make_site
+from auvmission.vehicle.profile import load_vehicle
 
 N_CLUSTERS = 5
 UNREACHED_REASONS = {"budget", "no_region", "no_valid_point", "no_flyable_leg"}

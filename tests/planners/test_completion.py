@@ -9,7 +9,7 @@ from auvmission.planners.completion import (COMPLETION_INCLINE_MARGIN, complete_
                                             completion_constraints, coverage_gain)
 from auvmission.planners.start import step_length_m
 from auvmission.planners.toolkit import AimPool, pairwise_distances
-from auvmission.synthetic import make_site
+from auvmission.terrain.synthetic import make_site
 
 BUDGET_M = 1200.0
 

@@ -10,19 +10,19 @@ import numpy as np
 import pytest
 from affine import Affine
 
-from auvmission.bathymetry import Bathymetry
-from auvmission.errors import AuvMissionError, InputError, PlanningError
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.core.errors import AuvMissionError, InputError, PlanningError
 from auvmission.pipeline import build_problem
 from auvmission.planners import Termination, get_planner, plan_multistart, planner_names
 from auvmission.planners.start import choose_start
 from auvmission.planners.transects import random_transects
-from auvmission.synthetic import make_site
-from auvmission.vehicle import load_vehicle
+from auvmission.terrain.synthetic import make_site
+from auvmission.vehicle.profile import load_vehicle
 
 NAMES = planner_names()
 SEEDS = [0, 1, 2, 3]
-REASONS = ("outside_area", "no_bathymetry", "too_shallow", "too_deep", "leg_too_long", "turn",
-           "rise", "descent")
+REASONS = ("outside_operating_area", "seafloor_unknown", "shallower_than_operating", "depth_beyond_rating", "leg_too_long", "turn",
+           "rise_too_steep", "descent_too_steep")
 
 
 def checks(name):
@@ -201,9 +201,9 @@ def test_budget_shorter_than_one_expansion(synthetic):
 
 
 @pytest.mark.parametrize("where, reason", [
-    ((358020.0, 4679850.0), "no_bathymetry"),  # on land
-    ((358175.0, 4679875.0), "no_bathymetry"),  # in the nodata hole
-    ((358257.0, 4679743.0), "too_shallow"),
+    ((358020.0, 4679850.0), "seafloor_unknown"),  # on land
+    ((358175.0, 4679875.0), "seafloor_unknown"),  # in the nodata hole
+    ((358257.0, 4679743.0), "shallower_than_operating"),
     ((357000.0, 4679000.0), "outside the raster"),
 ])
 def test_bad_start(mixed, where, reason):
@@ -222,7 +222,7 @@ def test_no_feasible_start():
     d = np.full((40, 40), 3.0)  # everywhere too shallow ...
     d[18:21, 18:21] = 20.0  # ... but a pit far smaller than one 20 m leg
     problem = build_problem(_grid(d), "sparus2", 500.0)
-    with pytest.raises(PlanningError, match=r"no feasible start.*too_shallow \d+"):
+    with pytest.raises(PlanningError, match=r"no feasible start.*shallower_than_operating \d+"):
         choose_start(problem, np.random.default_rng(0))
 
 
@@ -231,7 +231,7 @@ def test_vehicle_too_deep_for_the_site(name, crop):
     v = dataclasses.replace(load_vehicle("sparus2"), min_operating_depth_m=500.0)
     problem = build_problem(crop.bathymetry, v, 500.0, features=crop.features)
     t0 = time.perf_counter()
-    with pytest.raises(AuvMissionError, match="too_shallow"):
+    with pytest.raises(AuvMissionError, match="shallower_than_operating"):
         get_planner(name).plan(problem, _stop(name), seed=0)
     assert time.perf_counter() - t0 < 30.0
 
@@ -245,5 +245,5 @@ def test_vehicle_limits_forbid_every_leg(name, crop):
         get_planner(name).plan(problem, _stop(name), seed=0)
     msg = str(info.value)
     assert "\n" not in msg
-    assert any(f"{r} " in msg for r in ("rise", "descent")), msg
+    assert any(f"{r} " in msg for r in ("rise_too_steep", "descent_too_steep")), msg
     assert time.perf_counter() - t0 < 30.0

@@ -17,8 +17,8 @@ from click.testing import CliRunner
 import auvmission.planners as planners_pkg
 from auvmission.cli.main import cli
 from auvmission.planners import base, get_planner, planner_names
-from auvmission.plan import SurveyPlan
-from auvmission.synthetic import make_site
+from auvmission.planners.plan import SurveyPlan
+from auvmission.terrain.synthetic import make_site
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -12,15 +12,15 @@ import shapely
 from shapely.geometry import Polygon
 
 from auvmission import formats
-from auvmission.errors import PlanningError
-from auvmission.field import FieldGeometry, Zone
-from auvmission.mission import Mission
+from auvmission.core.errors import PlanningError
+from auvmission.motion.field import FieldGeometry, Zone
+from auvmission.mission.model import Mission
 from auvmission.pipeline import build_problem, run_planner
 from auvmission.planners import Termination, get_planner, planner_names
 from auvmission.planners.start import choose_start
-from auvmission.synthetic import make_site
-from auvmission.validate import validate
-from auvmission.vehicle import load_vehicle
+from auvmission.terrain.synthetic import make_site
+from auvmission.predive.validate import validate
+from auvmission.vehicle.profile import load_vehicle
 
 BUDGET_M = 900.0
 SEEDS = [0, 1, 2]
@@ -102,7 +102,7 @@ def test_launch_without_recovery_fits_the_budget(crop_path, name, seed):
 
 def run_planner_like(problem, res):
     """The SurveyPlan ``run_planner`` makes of a result."""
-    from auvmission.plan import SurveyPlan
+    from auvmission.planners.plan import SurveyPlan
 
     return SurveyPlan(res.path, problem.bathymetry.crs, vehicle=problem.vehicle.name,
                       leg_kinds=res.leg_kinds, budget_m=problem.budget_m)
@@ -126,7 +126,7 @@ def test_launch_in_a_zone_is_refused_with_the_nearest_flyable_point(site, launch
     inside = np.asarray(zone.centroid.coords[0])
     fg = FieldGeometry(crs=site.crs, zones=(Zone("z", zone),), buffer_m=5.0)
     p = build_problem(site, v, 600.0)
-    with pytest.raises(PlanningError, match=r"in_no_go_zone.*nearest flyable point is"):
+    with pytest.raises(PlanningError, match=r"inside_no_go_zone.*nearest flyable point is"):
         dataclasses.replace(p, field_geometry=fg, start=inside, constraints=None)
 
 

@@ -6,15 +6,15 @@ import math
 import numpy as np
 import pytest
 
-from auvmission.bathymetry import Bathymetry
-from auvmission.constraints import angle_diff
-from auvmission.errors import InputError
-from auvmission.features.geometric import geometric_features
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.motion.constraints import angle_diff
+from auvmission.core.errors import InputError
+from auvmission.terrain.features.geometric import geometric_features
 from auvmission.planners import mcts
 from auvmission.planners.base import Termination, get_planner, planner_names
-from auvmission.problem import SurveyProblem
-from auvmission.space import FeatureSpace
-from auvmission.vehicle import load_vehicle
+from auvmission.planners.problem import SurveyProblem
+from auvmission.featurespace.space import FeatureSpace
+from auvmission.vehicle.profile import load_vehicle
 
 BUDGET_M = 800.0
 

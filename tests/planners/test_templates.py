@@ -8,15 +8,15 @@ import math
 import numpy as np
 import pytest
 
-from auvmission.bathymetry import Bathymetry
-from auvmission.errors import InputError, PlanningError
-from auvmission.features.geometric import geometric_features
-from auvmission.metrics import m_k, path_points
+from auvmission.terrain.bathymetry import Bathymetry
+from auvmission.core.errors import InputError, PlanningError
+from auvmission.terrain.features.geometric import geometric_features
+from auvmission.featurespace.metrics import m_k, path_points
 from auvmission.planners import templates
 from auvmission.planners.base import Status, Termination, get_planner, planner_names
-from auvmission.problem import SurveyProblem
-from auvmission.space import FeatureSpace
-from auvmission.vehicle import load_vehicle
+from auvmission.planners.problem import SurveyProblem
+from auvmission.featurespace.space import FeatureSpace
+from auvmission.vehicle.profile import load_vehicle
 
 BUDGET_M = 800.0
 

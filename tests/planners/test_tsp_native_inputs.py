@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from auvmission.errors import PlanningError
+from auvmission.core.errors import PlanningError
 from auvmission.planners.cluster_tsp import _solve
 
 L = np.array([[0, 10, 20, 30], [10, 0, 10, 20], [20, 10, 0, 10], [30, 20, 10, 0]], float)
@@ -35,7 +35,7 @@ def test_bad_routing_inputs_are_our_error(banned, end, fragment):
 def test_the_field_dive_that_aborted_is_one_line(tmp_path):
     """The shape seen in the field: a Sparus II on a 0.5 m site, launch and recovery at the same
     point, every way out too steep. Run in a subprocess: an abort must not take pytest down."""
-    from auvmission.synthetic import make_site
+    from auvmission.terrain.synthetic import make_site
 
     bathy, _ = make_site(rows=500, cols=500, cell_size_m=0.5, seed=3).save(tmp_path)
     out = tmp_path / "plan.geojson"

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 
-from auvmission.vehicle import load_vehicle
+from auvmission.vehicle.profile import load_vehicle
 from sitl_harness import LAUNCH, ML, distance_m, export_mission, is_nav, load_items, predict
 
 VEHICLE = "bluerov2-camera"

@@ -17,8 +17,8 @@ import math
 
 import numpy as np
 
-from ...legs import path_length
-from ...metrics import m_k, path_points
+from ...motion.legs import path_length
+from ...featurespace.metrics import m_k, path_points
 from ..completion import complete_path
 from ..toolkit import pairwise_distances
 

@@ -12,7 +12,7 @@ a step hits an obstacle (``rollout_retries`` obstacles may be met, trying the al
 are checked together and speculatively: each round builds, for every rollout, the candidates of
 its current step and the chain of preferred steps after the first candidate (up to
 :data:`CHAIN_HORIZON` steps, doubling each round), checks every leg of every rollout in one
-:meth:`~auvmission.constraints.Constraints.legs_valid` call and accepts each chain up to its
+:meth:`~auvmission.motion.constraints.Constraints.legs_valid` call and accepts each chain up to its
 first failure: the outcome equals stepping one leg at a time with the same random draws.
 
 **Rewards.** A leg's reward is the farthest-first reward summed over its features sampled every
@@ -25,8 +25,8 @@ import math
 
 import numpy as np
 
-from ...kernels import farthest_first
-from ...legs import TWO_PI, sample_legs
+from ...motion.kernels import farthest_first
+from ...motion.legs import TWO_PI, sample_legs
 from ..toolkit import angle_diff, planned_max_turn, wrap
 
 #: Heading offsets (degrees) tried after the preferred heading, in this order.
