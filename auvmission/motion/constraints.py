@@ -117,6 +117,18 @@ def _fractions(n: int) -> np.ndarray:
     return t
 
 
+def turn_corners(p0s, p1s, h_in, radius_m):
+    """Each leg's corner at its start, entered on compass heading ``h_in``: ``(length, heading
+    out, signed heading change (+ clockwise), tangent)``, the tangent ``r tan(a/2)`` being how
+    far before and after the corner the arc of radius ``radius_m`` runs."""
+    d = p1s - p0s
+    length = np.hypot(d[:, 0], d[:, 1])
+    h_out = np.arctan2(d[:, 0], d[:, 1])
+    delta = np.mod(h_out - h_in + np.pi, 2.0 * np.pi) - np.pi
+    tangent = float(radius_m) * np.tan(np.minimum(np.abs(delta) / 2.0, np.pi / 2 - 1e-6))
+    return length, h_out, delta, tangent
+
+
 def turn_arc_samples(p0s, p1s, h_in, radius_m, extra_m, spacing_m):
     """Samples of the way a vehicle flies into each leg ``p0s[i] -> p1s[i]`` entered on compass
     heading ``h_in[i]``: the arc of radius ``radius_m`` inscribed in the corner at ``p0s[i]``
@@ -125,12 +137,8 @@ def turn_arc_samples(p0s, p1s, h_in, radius_m, extra_m, spacing_m):
     leg is shorter). Each row is sampled on its own in equal steps of at most ``spacing_m``,
     padded with its end. Returns ``(x, y, length, n_samples, t)``: (n, m) positions, each row's
     length along the way and sample count, and its fractions ``t`` (n, m) of the length."""
-    d = p1s - p0s
-    length = np.hypot(d[:, 0], d[:, 1])
-    h_out = np.arctan2(d[:, 0], d[:, 1])
-    delta = np.mod(h_out - h_in + np.pi, 2.0 * np.pi) - np.pi  # signed, + clockwise
+    length, h_out, delta, tangent = turn_corners(p0s, p1s, h_in, radius_m)
     r = float(radius_m)
-    tangent = r * np.tan(np.minimum(np.abs(delta) / 2.0, np.pi / 2 - 1e-6))
     arc = r * np.abs(delta)
     total = arc + np.minimum(float(extra_m), np.maximum(length - tangent, 0.0))
     n_samp = np.minimum(n_steps(total, spacing_m), 4096) + 1
@@ -694,12 +702,7 @@ class Constraints:
         r = float(self.min_turn_radius_m)
         if live.size == 0 or r <= 0:
             return codes
-        d = p1s[live] - p0s[live]
-        length = np.hypot(d[:, 0], d[:, 1])
-        h_out = np.arctan2(d[:, 0], d[:, 1])
-        delta = np.mod(h_out - h_in[live] + np.pi, 2.0 * np.pi) - np.pi  # signed, + clockwise
-        half = np.minimum(np.abs(delta) / 2.0, np.pi / 2 - 1e-6)
-        tangent = r * np.tan(half)
+        length, _, delta, tangent = turn_corners(p0s[live], p1s[live], h_in[live], r)
         turning = (length > 0) & (np.abs(delta) > 1e-6) & (tangent < length)
         if turning.any():
             # corners in gentle terrain: every cell the arc and the baseline after it can
