@@ -37,7 +37,8 @@ from . import formats
 from .core.errors import FeatureError, InputError, MissionFormatError, PlanningError
 from .featurespace.heldout import summarise
 from .featurespace.metrics import m_c, m_k, path_points
-from .pipeline import run_planner
+from .pipeline import run_planner, tide_constraints
+from .review.logs import flown_track, log_kind
 from .planners.plan import SurveyPlan, is_survey_plan
 
 #: Default weight of the habitat model's uncertainty in the objective (see the module notes).
@@ -121,7 +122,11 @@ def read_track_lonlat(path) -> np.ndarray:
     """The vertices (lon, lat) of a track flown: a plan GeoJSON, a mission file of any
     registered format (COLA2 XML, MAVLink .waypoints, QGroundControl .plan, our CSV or GeoJSON)
     or a plain lat/lon CSV (a navigation log). Surface points a mission file has (MAVLink home)
-    are part of its track."""
+    are part of its track. A flight log (an ArduPilot telemetry log ``.tlog`` or dataflash log
+    ``.BIN``, gzipped or not) gives the track flown in the mission, under water
+    (:func:`auvmission.review.flown_track`)."""
+    if log_kind(path) in ("tlog", "dataflash"):
+        return flown_track(path, "EPSG:4326")  # (lon, lat)
     p, text = _open_text(path, "--prior")
     if is_survey_plan(p):
         return SurveyPlan.load(p).lonlat()
@@ -314,7 +319,11 @@ class Campaign:
 
 
 def _dive_problem(base, launch, recover, collected, weights):
-    return dataclasses.replace(base, start=launch, recover=recover, constraints=None,
+    tide = getattr(base.constraints, "tide_m", None)  # the water levels it was planned over
+    if tide is not None:
+        tide = tide_constraints(base.bathymetry, base.vehicle, base.field_geometry,
+                                base.budget_m, tide, area_mask=base.area_mask)
+    return dataclasses.replace(base, start=launch, recover=recover, constraints=tide,
                                router=None, collected=collected if len(collected) else None,
                                centre_weights=weights)
 

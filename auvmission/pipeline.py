@@ -6,6 +6,11 @@ features, fits the feature space (seeded), loads the vehicle and validates the s
 ``run_planner`` runs a registered planner with restarts (best kept by M_K) and wraps the result in
 a SurveyPlan that records the planner, its parameters, the seed, budget, vehicle, bathymetry hash
 and metrics.
+
+Given a :class:`~auvmission.core.cache.SiteCache`, what is computed from a site read from a file
+(its geometric features, the fitted feature space, the held-out fits of
+:func:`cached_held_out_fits`) is kept and reused when the same site is planned on again with the
+same settings; the results are the same, to the byte, with or without it.
 """
 
 from __future__ import annotations
@@ -17,31 +22,96 @@ import numpy as np
 from shapely.geometry import mapping
 
 from .terrain.bathymetry import Bathymetry
+from .core import cache as _cache
+from .core.cache import SiteCache
 from .core.errors import FeatureError, InputError
-from .terrain.features import encoded
+from .terrain.features import compiled as _compiled, encoded
+from .terrain.features import geometric as _geometric, raster as _raster
 from .terrain.features.geometric import geometric_features
 from .terrain.features.raster import FeatureRaster
+from .mission.model import water_levels
+from .motion.constraints import Constraints
 from .motion.field import check_field_on_raster, field_geometry, is_area_file, read_area
 from .core.geo import WGS84, crs_to_string, parse_crs, transform_xy
 from .core.bounds import MAX_PLAN_CELLS, check_endurance, check_site
 from .planners.plan import SurveyPlan
 from .planners import Termination, default_iterations, get_planner, plan_multistart
 from .planners.problem import SurveyProblem
+from .featurespace import heldout as _heldout, space as _space
+from .featurespace.heldout import DEFAULT_K, DEFAULT_K_SWEEP, MIN_FITS, HeldOutFits, held_out_fits
 from .featurespace.space import FeatureSpace
 from .terrain.synthetic import read_habitat
 from .vehicle.profile import VehicleProfile, load_vehicle
 
 
-def cache_dir() -> Path:
-    """Where learned models and encoded features are cached: ``$AUVMISSION_CACHE``, else
-    ``$XDG_CACHE_HOME/auvmission``, else ``~/.cache/auvmission``."""
-    import os
+def cache_dir(cache: SiteCache | None = None) -> Path:
+    """The cache's root: ``cache``'s, else ``$AUVMISSION_CACHE``, else the user's cache folder
+    (:func:`auvmission.core.cache.default_root`)."""
+    if cache is not None and cache.root is not None:
+        return cache.root
+    return _cache.default_root()
 
-    root = os.environ.get("AUVMISSION_CACHE")
-    if root:
-        return Path(root)
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    return (Path(xdg) if xdg else Path.home() / ".cache") / "auvmission"
+
+def _cached(cache, bathy) -> bool:
+    """Whether ``cache`` keeps what is computed from ``bathy``: only a raster read from a file
+    (it has a SHA-256) is a site the cache can recognise."""
+    return cache is not None and cache.enabled and bool(getattr(bathy, "sha256", None))
+
+
+def cached_geometric_features(bathy, cache: SiteCache | None = None) -> FeatureRaster:
+    """:func:`geometric_features` of ``bathy``, from ``cache`` when it was computed before for
+    the same site (raster, band, values, CRS and grid as read)."""
+    if not _cached(cache, bathy):
+        return geometric_features(bathy)
+    fields = {"site": _cache.site_fields(bathy),
+              "features": {"kind": "geometric", "params": {}},
+              "code": _cache.code_digest(_geometric, _compiled, _raster),
+              "versions": _cache.versions()}
+    return cache.get_or_compute("features", fields, lambda: geometric_features(bathy),
+                                site=_cache.site_words(bathy))
+
+
+def fit_space(features, seed: int = 0, cache: SiteCache | None = None,
+              bathy=None) -> FeatureSpace:
+    """``FeatureSpace(random_state=seed).fit(features)``, from ``cache`` when the same space
+    was fitted before to the same features (``bathy``: the site they are of; without a raster
+    read from a file nothing is cached)."""
+    space = FeatureSpace(random_state=seed)
+    if not _cached(cache, bathy):
+        return space.fit(features)
+    fields = {"features": _cache.features_digest(features),
+              "space": dict(vars(space)),  # its parameters (the constructor only stores them)
+              "code": _cache.code_digest(_space),
+              "versions": _cache.versions(sklearn=True)}
+    return cache.get_or_compute("space", fields, lambda: space.fit(features),
+                                site=_cache.site_words(bathy))
+
+
+def cached_held_out_fits(problem, seed: int = 0, cache: SiteCache | None = None,
+                         n_fits: int = MIN_FITS, n_centres: int = DEFAULT_K,
+                         k_sweep=DEFAULT_K_SWEEP) -> HeldOutFits:
+    """:func:`~auvmission.featurespace.heldout.held_out_fits` of ``problem``, from ``cache``
+    when the same fits were made before for the same features: a site planned on again never
+    refits them."""
+    def compute():
+        return held_out_fits(problem, seed=seed, n_fits=n_fits, n_centres=n_centres,
+                             k_sweep=k_sweep)
+
+    bathy = problem.bathymetry
+    if not _cached(cache, bathy):
+        return compute()
+    # the settings held_out_fits fits with, read from an unfitted twin
+    twin = HeldOutFits(n_fits=n_fits, n_centres=n_centres, k_sweep=tuple(k_sweep), seed=seed,
+                       exclude_seeds=(int(problem.space.random_state),),
+                       n_clusters=int(problem.space.n_clusters))
+    settings = {"n_fits": int(twin.n_fits), "n_centres": int(twin.n_centres),
+                "k_sweep": [int(k) for k in twin.k_sweep], "seed": int(twin.seed),
+                "exclude_seeds": [int(s) for s in twin.exclude_seeds],
+                "n_pool": int(twin.n_pool), "n_clusters": int(twin.n_clusters)}
+    fields = {"features": _cache.features_digest(problem.features), "heldout": settings,
+              "code": _cache.code_digest(_heldout, _space),
+              "versions": _cache.versions(sklearn=True)}
+    return cache.get_or_compute("heldout", fields, compute, site=_cache.site_words(bathy))
 
 
 def _grid_key(bathy) -> str:
@@ -56,15 +126,18 @@ def _grid_key(bathy) -> str:
     return h.hexdigest()[:20]
 
 
-def encoded_for(bathy, model=None, seed: int = 0, use_cache: bool = True):
+def encoded_for(bathy, model=None, seed: int = 0, use_cache: bool = True,
+                cache: SiteCache | None = None):
     """Encoded features of ``bathy``: from ``model`` (an EncodedModel or a .pt path) or, when
     None, from an autoencoder trained on this raster (seeded). Trained models and computed
-    features are cached (:func:`cache_dir`) and reused when the raster, grid and model match."""
+    features are cached (under :func:`cache_dir`: ``models/`` and ``features/``) and reused
+    when the raster, grid and model match. ``cache``: the site cache whose root (and whose
+    being disabled) is followed; None: the default root."""
 
     encoded.require_torch()
     # Only a raster read from a file has a content hash to key the cache on.
-    use_cache = use_cache and bool(bathy.sha256)
-    root = cache_dir()
+    use_cache = use_cache and bool(bathy.sha256) and (cache is None or cache.enabled)
+    root = cache_dir(cache)
     if model is None:
         mpath = root / "models" / f"{(bathy.sha256 or '')[:20]}-default-s{seed}.pt"
         if use_cache and mpath.exists():
@@ -95,15 +168,15 @@ def encoded_for(bathy, model=None, seed: int = 0, use_cache: bool = True):
     return fr
 
 
-def _load_features(bathy, features, seed: int):
+def _load_features(bathy, features, seed: int, cache: SiteCache | None = None):
 
     if features is None or (isinstance(features, str) and features == "geometric"):
 
-        return geometric_features(bathy)
+        return cached_geometric_features(bathy, cache)
     if isinstance(features, FeatureRaster):
         return features
     if isinstance(features, str) and features == "encoded":
-        return encoded_for(bathy, seed=seed)
+        return encoded_for(bathy, seed=seed, cache=cache)
     p = Path(features)
     if not p.exists():
         raise FeatureError(
@@ -111,7 +184,7 @@ def _load_features(bathy, features, seed: int):
             "'auvmission features'), an encoder model (.pt), 'geometric' or 'encoded'"
         )
     if p.suffix.lower() == ".pt":
-        return encoded_for(bathy, model=p, seed=seed)
+        return encoded_for(bathy, model=p, seed=seed, cache=cache)
     fr = FeatureRaster.load(p)
     if not fr.matches(bathy):
         raise FeatureError(
@@ -272,7 +345,8 @@ def _area_for_crop(area):
 def build_problem(bathy_path, vehicle, budget_m, features=None, area=None, values="auto",
                   crs=None, start=None, start_latlon=None, expansion_m=None, habitat=None,
                   seed: int = 0, launch=None, recover=None, recover_radius_m=None, avoid=None,
-                  avoid_buffer_m=None, band=None):
+                  avoid_buffer_m=None, band=None, cache: SiteCache | None = None,
+                  water_level_m: float = 0.0, tide_range_m=None):
     """Everything up to the planner: a validated :class:`~auvmission.planners.problem.SurveyProblem`.
 
     ``bathy_path``: a raster path or a :class:`~auvmission.terrain.bathymetry.Bathymetry`.
@@ -287,6 +361,13 @@ def build_problem(bathy_path, vehicle, budget_m, features=None, area=None, value
     files (GeoJSON polygons, or a .plan's exclusion fence), kept ``avoid_buffer_m`` clear
     (default: the vehicle's ``zone_buffer_m``). ``habitat``: a label GeoTIFF or an int array on
     the grid (enables M_H). ``band``: the band of a raster of several bands (``--band``).
+    ``cache``: a :class:`~auvmission.core.cache.SiteCache` that keeps the features and the
+    fitted feature space of a raster read from a file, reused when the same site is planned on
+    again (None: computed every time; the encoded features keep their own cache). The problem
+    is the same with or without it. ``water_level_m`` and ``tide_range_m`` (LOW, HIGH; default
+    the water level alone): the sea surface's height above the raster's vertical datum during
+    the dive; the constraints check the seafloor depth limits at ``d + L`` below the surface,
+    conservatively: the shallowest at LOW, the deepest at HIGH (:func:`tide_constraints`).
     """
 
     try:
@@ -302,6 +383,7 @@ def build_problem(bathy_path, vehicle, budget_m, features=None, area=None, value
         expansion_m = float(expansion_m)
         if not (np.isfinite(expansion_m) and expansion_m > 0):
             raise InputError(f"--expansion {expansion_m:g}: must be a positive distance in metres")
+    _, low, high = water_levels(water_level_m, tide_range_m)
     prof = vehicle if isinstance(vehicle, VehicleProfile) else load_vehicle(vehicle)
     # The sizes that grow with the input are checked before anything is sized by them
     # (auvmission.core.bounds): the budget against the vehicle, the raster window before it is read,
@@ -332,15 +414,29 @@ def build_problem(bathy_path, vehicle, budget_m, features=None, area=None, value
     fg = field_geometry(bathy.crs, area=area, avoid=avoid, buffer_m=buffer_m)
     # an area off the raster is refused here; zones off it are warned about with the others
     off_raster = check_field_on_raster(fg, bathy.bounds, bathy.crs)
-    feats = _load_features(bathy, features, seed)
-    space = FeatureSpace(random_state=seed).fit(feats)
+    feats = _load_features(bathy, features, seed, cache)
+    space = fit_space(feats, seed, cache, bathy)
     hab = _load_habitat(bathy, habitat)
     problem = SurveyProblem(bathy, feats, space, prof, budget_m, start=xy,
                             expansion_m=expansion_m, habitat=hab,
                             field_geometry=None if fg.empty else fg, recover=rec,
-                            recover_radius_m=recover_radius_m)
+                            recover_radius_m=recover_radius_m,
+                            constraints=tide_constraints(bathy, prof, None if fg.empty else fg,
+                                                         budget_m, (low, high)))
     problem.warnings = list(problem.warnings) + off_raster
+    problem.water_level_m = float(water_level_m or 0.0)
+    problem.tide_range_m = None if tide_range_m is None else [float(low), float(high)]
     return problem
+
+
+def tide_constraints(bathy, vehicle, field, budget_m, tide_m, area_mask=None):
+    """The :class:`~auvmission.motion.constraints.Constraints` a problem builds for itself, with
+    the seafloor depth limits held over the water levels ``tide_m`` (LOW, HIGH) m above the
+    raster's datum; None where ``tide_m`` is None or (0, 0) (the problem builds its own)."""
+    if tide_m is None or (float(tide_m[0]) == 0.0 and float(tide_m[1]) == 0.0):
+        return None
+    return Constraints(bathy, vehicle, area_mask=area_mask, field=field,
+                       along_default_m=budget_m, tide_m=tide_m)
 
 
 def parse_params(items) -> dict:
@@ -433,5 +529,7 @@ def run_planner(problem, name: str, iterations=None, time_limit=None, restarts: 
         recover=None if problem.recover is None else [float(v) for v in problem.recover],
         recover_radius_m=problem.recover_radius_m,
         field_record=None if problem.field_geometry is None else problem.field_geometry.to_record(),
+        water_level_m=float(getattr(problem, "water_level_m", 0.0) or 0.0),
+        tide_range_m=getattr(problem, "tide_range_m", None),
     )
     return result, plan

@@ -1,6 +1,15 @@
-"""Figures (matplotlib, PNG). Every figure labels its axes with units."""
+"""Figures (matplotlib, PNG). Every figure labels its axes with units.
+
+The dive profile and the pre-dive report's map are drawn at the size they print (A4: about
+186 mm of the page's width, :data:`PRINT_WIDTH_MM`) with their text at :data:`PRINT_FONT_PT`,
+so a printed tick label reads at 7 pt or more; their legends sit outside the axes, over no
+data; the validator's findings are numbered on them as in the report's table (1 the first
+finding of the report).
+"""
 
 from __future__ import annotations
+
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -9,6 +18,17 @@ from .core.geo import parse_crs
 from .core.io import atomic_path
 from .featurespace.metrics import path_points
 from .featurespace.reward import farthest_first
+
+#: Print-sized figures: their width (mm), resolution (dots per inch) and text size (points).
+PRINT_WIDTH_MM = 186.0
+PRINT_DPI = 200
+PRINT_FONT_PT = 7.5
+#: Millimetres to inches.
+MM = 1.0 / 25.4
+#: Colours and markers of the validator's findings (shapes tell them apart in grey print too).
+SEVERITY_STYLE = {"error": ("#d62728", "v"), "warning": ("#ff9f1c", "o")}
+#: Findings nearer than this on paper (mm) share one label ("3-5, 9").
+LABEL_MERGE_MM = 4.5
 
 
 def _plt():
@@ -20,21 +40,117 @@ def _plt():
     return plt
 
 
-def _save(fig, path, overwrite):
+@contextmanager
+def _print_style():
+    """Matplotlib's text sizes for a figure printed at its own size."""
+    plt = _plt()
+    small = PRINT_FONT_PT - 0.5
+    with plt.rc_context({"font.size": PRINT_FONT_PT, "axes.titlesize": PRINT_FONT_PT + 0.5,
+                         "axes.labelsize": PRINT_FONT_PT, "xtick.labelsize": small,
+                         "ytick.labelsize": small, "legend.fontsize": small,
+                         "axes.linewidth": 0.6, "lines.linewidth": 1.0}):
+        yield
+
+
+def _save(fig, path, overwrite, dpi=130, tight=True):
     with atomic_path(path, overwrite) as tmp:
-        fig.savefig(tmp, dpi=130, bbox_inches="tight", format="png")
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight" if tight else None, format="png")
     _plt().close(fig)
     return path
 
 
+def number_ranges(numbers) -> str:
+    """``[3, 4, 5, 9]`` -> ``"3-5, 9"`` (finding numbers sharing one label)."""
+    ns = sorted({int(n) for n in numbers})
+    out, i = [], 0
+    while i < len(ns):
+        j = i
+        while j + 1 < len(ns) and ns[j + 1] == ns[j] + 1:
+            j += 1
+        out.append(str(ns[i]) if j == i else f"{ns[i]}-{ns[j]}")
+        i = j + 1
+    return ", ".join(out)
+
+
+def _label_groups(ax, pts, merge_mm=LABEL_MERGE_MM):
+    """Indices of ``pts`` (n, 2, data coordinates of ``ax``) grouped where they lie within
+    ``merge_mm`` of each other on paper (greedy, in order): [(indices, (x, y) of the first)]."""
+    if len(pts) == 0:
+        return []
+    fig = ax.figure
+    disp = ax.transData.transform(np.asarray(pts, dtype=float))
+    tol = merge_mm * MM * fig.dpi
+    groups = []
+    for i, p in enumerate(disp):
+        for g in groups:
+            if np.hypot(*(p - disp[g[0]])) <= tol:
+                g.append(i)
+                break
+        else:
+            groups.append([i])
+    return [(g, tuple(pts[g[0]])) for g in groups]
+
+
+def _numbered_marks(ax, marks, ms=6.5, label_offset=(4, 4)):
+    """Draw the validator's findings as markers, each group of near ones labelled with the
+    findings' numbers. ``marks``: (number, x, y, severity). Returns legend (handle, label)s."""
+    import matplotlib.patheffects as pe
+    from matplotlib.lines import Line2D
+
+    marks = [m for m in marks if m[1] is not None and m[2] is not None
+             and np.isfinite(m[1]) and np.isfinite(m[2])]
+    out = []
+    for sev, (colour, marker) in SEVERITY_STYLE.items():
+        pts = np.array([(x, y) for _, x, y, s in marks if s == sev], dtype=float)
+        if pts.size:
+            ax.plot(pts[:, 0], pts[:, 1], marker=marker, ms=ms, color=colour, mec="black",
+                    mew=0.6, ls="none", zorder=8)
+            out.append((Line2D([], [], marker=marker, ms=ms, color=colour, mec="black", mew=0.6,
+                               ls="none"), f"{sev} ({len(pts)}), numbered"))
+    others = [m for m in marks if m[3] not in SEVERITY_STYLE]
+    if others:
+        pts = np.array([(x, y) for _, x, y, _ in others], dtype=float)
+        ax.plot(pts[:, 0], pts[:, 1], marker="s", ms=ms * 0.8, color="grey", mec="black",
+                ls="none", zorder=8)
+    if marks:
+        pts = np.array([(x, y) for _, x, y, _ in marks], dtype=float)
+        halo = [pe.withStroke(linewidth=2.2, foreground="white")]
+        for idx, (x, y) in _label_groups(ax, pts):
+            ax.annotate(number_ranges(marks[i][0] for i in idx), (x, y),
+                        xytext=label_offset, textcoords="offset points", fontsize=PRINT_FONT_PT,
+                        fontweight="bold", color="black", path_effects=halo, zorder=9,
+                        annotation_clip=True)
+    return out
+
+
+def finding_marks(report, where):
+    """``(number, a, b, severity)`` of the report's findings, numbered 1... in the report's
+    order; ``where(finding) -> (a, b)`` or None (not drawn)."""
+    out = []
+    for n, f in enumerate(report.findings, start=1):
+        ab = where(f)
+        if ab is not None:
+            out.append((n, ab[0], ab[1], f.severity))
+    return out
+
+
 def plot_profile(report, path, overwrite: bool = False, title: str | None = None):
-    """The dive profile along track: seafloor, vehicle depth and altitude, findings marked."""
+    """The dive profile along track: seafloor, vehicle depth and altitude, the findings marked
+    and numbered as in the report (1 its first finding), a finding over a stretch of track
+    shaded over it. Drawn at print size (:data:`PRINT_WIDTH_MM` wide), the legend under the
+    axes."""
     plt = _plt()
     p = report.profile
     if p is None:
         raise ValueError("the report holds no replayed profile")
-    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(11, 6.5), sharex=True,
-                                  gridspec_kw={"height_ratios": [3, 1.3]})
+    with _print_style():
+        fig = plt.figure(figsize=(PRINT_WIDTH_MM * MM, 57 * MM), layout="constrained")
+        ax, ax2 = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1.4]})
+        _draw_profile(fig, ax, ax2, report, p, title)
+    return _save(fig, path, overwrite, dpi=PRINT_DPI, tight=False)
+
+
+def _draw_profile(fig, ax, ax2, report, p, title):
     s = p.s
     sea = p.seafloor
     bottom = np.nanmax(sea) if np.isfinite(sea).any() else np.nanmax(p.depth)
@@ -45,32 +161,39 @@ def plot_profile(report, path, overwrite: bool = False, title: str | None = None
         r = p.drift_radius
         ax.fill_between(s, p.shallowest, p.deepest, color="#7a6540", alpha=0.25, lw=0,
                         label=f"seafloor within the drift radius ({r.min():.0f}-{r.max():.0f} m)")
-    ax.plot(s, p.depth, color="#1f5fbf", lw=1.4, label="vehicle depth")
+    ax.plot(s, p.depth, color="#1f5fbf", lw=1.3, label="vehicle depth")
     ax.axhline(0, color="#6fa8dc", lw=0.8)
     ax.invert_yaxis()
-    ax.set_ylabel("depth below surface (m)")
-    colours = {"error": "#d62728", "warning": "#ff9f1c"}
-    marked = set()
-    for f in report.findings:
-        if f.along_track_m is None:
-            continue
+    ax.set_ylabel("depth below\nsurface (m)")
+    for f in report.findings:  # where a finding holds over a stretch of track: shaded there
+        a, b = f.along_track_m, f.end_along_track_m
+        if a is not None and b is not None and b > a:
+            colour = SEVERITY_STYLE.get(f.severity, ("grey", ""))[0]
+            for axis in (ax, ax2):
+                axis.axvspan(a, b, color=colour, alpha=0.15, lw=0, zorder=0.5)
+
+    def at(f):
+        if f.along_track_m is None or not len(s):
+            return None
         i = int(np.clip(np.searchsorted(s, f.along_track_m), 0, len(s) - 1))
-        lab = f"{f.severity}: {f.rule}"
-        ax.plot([s[i]], [p.depth[i]], marker="v" if f.severity == "error" else "o", ms=8,
-                color=colours.get(f.severity, "k"), ls="none",
-                label=None if lab in marked else lab, zorder=5)
-        marked.add(lab)
-    ax.legend(loc="lower left", fontsize=8, ncol=2, framealpha=0.9)
+        return float(s[i]), float(p.depth[i])
+
+    # a little room round the track, so that a finding at the surface or at either end shows
+    s0, s1 = (float(s[0]), float(s[-1])) if len(s) else (0.0, 1.0)
+    ax.set_xlim(s0 - 0.01 * (s1 - s0), s1 + 0.01 * (s1 - s0))
+    deep = float(bottom * 1.08 + 1)
+    ax.set_ylim(deep, -0.08 * deep)
     ax.set_title(title or f"{report.verdict}: dive profile of {report.mission_name or 'mission'} "
-                 f"for {report.vehicle}")
+                 f"for {report.vehicle}", loc="left")
     ax.grid(alpha=0.3)
     under = p.depth > 0
     alt = np.where(under, p.altitude, np.nan)  # at the surface the altitude is not flown
-    ax2.plot(s, alt, color="#2ca02c", lw=1.2, label="altitude above seafloor")
+    ax2.plot(s, alt, color="#2ca02c", lw=1.1, label="altitude above seafloor")
     ax2.axhline(0, color="#d62728", lw=0.8)
     safe = report.totals.get("min_safe_altitude_m")
     if safe is not None:
-        ax2.axhline(safe, color="#d62728", lw=0.9, ls="--", label="minimum safe altitude")
+        ax2.axhline(safe, color="#d62728", lw=0.9, ls="--",
+                    label=f"minimum safe altitude ({safe:g} m)")
     finite = alt[np.isfinite(alt)]
     if finite.size:
         top = max(float(np.nanpercentile(finite, 99.5)) * 1.25, (safe or 0) * 1.5, 1.0)
@@ -78,9 +201,15 @@ def plot_profile(report, path, overwrite: bool = False, title: str | None = None
     ax2.set_ylabel("altitude (m)")
     ax2.set_xlabel("along-track distance (m)")
     ax2.grid(alpha=0.3)
-    ax2.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    return _save(fig, path, overwrite)
+    fig.canvas.draw()  # the layout, so that near findings share one label on paper
+    marks = _numbered_marks(ax, finding_marks(report, at))
+    handles, labels = ax.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    handles, labels = handles + h2, labels + l2
+    handles += [h for h, _ in marks]
+    labels += [lab for _, lab in marks]
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(len(handles), 3),
+               frameon=False, handlelength=1.6, columnspacing=1.2)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -175,8 +304,10 @@ def _draw_paths(ax, paths, lw=1.8, halo_colour="white"):
         ax.plot(xy[:, 0], xy[:, 1], color=c, lw=lw, label=name, path_effects=halo, zorder=4)
         ax.plot(xy[0, 0], xy[0, 1], marker="*", ms=13, color=c, mec=halo_colour, mew=1.0,
                 ls="none", zorder=5)
-        ax.plot(xy[-1, 0], xy[-1, 1], marker="s", ms=6, color=c, mec=halo_colour, mew=1.0,
-                ls="none", zorder=5)
+        # the end hollow and larger than the start's star: both show where they coincide
+        ax.plot(xy[-1, 0], xy[-1, 1], marker="s", ms=12, mfc="none", mec=c, mew=1.8,
+                ls="none", zorder=5, path_effects=[pe.withStroke(linewidth=3.2,
+                                                                 foreground=halo_colour)])
 
 
 def _hillshade_rgba(depth, cell_size, cmap, norm):
@@ -210,7 +341,9 @@ def _cluster_colours(n):
     return [cmap(i % cmap.N) for i in range(max(n, 1))]
 
 
-def _draw_background(ax, fig, bathy, background, clusters=None, n_clusters=None):
+def _draw_background(ax, fig, bathy, background, clusters=None, n_clusters=None, cax=None):
+    """The map's background; ``cax``: the axes of the depth colourbar (default: taken from
+    ``ax``'s side)."""
     from matplotlib.colors import BoundaryNorm, ListedColormap, Normalize
 
     extent = _extent(bathy.transform, bathy.shape)
@@ -223,7 +356,8 @@ def _draw_background(ax, fig, bathy, background, clusters=None, n_clusters=None)
         rgba = _hillshade_rgba(depth, bathy.cell_size, cmap, norm)
         ax.imshow(rgba, extent=extent, origin="upper", interpolation="nearest", zorder=1)
         sm = _plt().cm.ScalarMappable(norm=norm, cmap=cmap)
-        cb = fig.colorbar(sm, ax=ax, fraction=0.035, pad=0.02, extend="both")
+        cb = (fig.colorbar(sm, cax=cax, extend="both") if cax is not None else
+              fig.colorbar(sm, ax=ax, fraction=0.035, pad=0.02, extend="both"))
         cb.set_label("depth below surface (m)")
         cb.ax.invert_yaxis()
         cb.ax.tick_params(labelsize=8)
@@ -286,7 +420,8 @@ def plot_paths(bathy, paths: dict, path, background: str = "depth", clusters=Non
 
     if paths:
         handles += [Line2D([], [], marker="*", ms=10, color="grey", ls="none"),
-                    Line2D([], [], marker="s", ms=6, color="grey", ls="none")]
+                    Line2D([], [], marker="s", ms=9, mfc="none", mec="grey", mew=1.6,
+                           ls="none")]
         labels += ["start", "end"]
     if patches:
         handles += [p for p, _ in patches]
@@ -365,6 +500,178 @@ def _draw_field(ax, field, corridors, points, frame=None):
     for label, xy in (points or {}).items():
         ax.plot([xy[0]], [xy[1]], marker="P", ms=12, color="#ff7f0e", mec="black", zorder=7,
                 ls="none", label=label)
+
+
+# ---------------------------------------------------------------------------------------------
+# The pre-dive report's map
+# ---------------------------------------------------------------------------------------------
+
+#: Zones and the operating area's boundary within this distance (m) of the track are in the
+#: report map's frame.
+MAP_NEAR_M = 500.0
+#: The report map's axes box (mm): widest, tallest, and the least of each; the frame is widened
+#: in its short direction to fill the box, never cut.
+MAP_AXES_MM = (140.0, 68.0, 90.0, 48.0)
+#: The width (mm) a legend right of the colourbar takes, where the figure leaves room for it.
+MAP_LEGEND_MM = 58.0
+
+
+def map_frame(xy, field=None, corridor=None, near_m: float = MAP_NEAR_M, box_mm=MAP_AXES_MM):
+    """The part of the map a pre-dive report shows, ``(xmin, xmax, ymin, ymax)``: the track
+    ``xy`` (n, 2) and its drift ``corridor``, every no-go zone and the operating area's
+    boundary where they lie within ``near_m`` of the track (a long zone: its part within
+    ``near_m`` of the track's bounding box), with a margin, widened in its short direction to
+    the shape of the axes box (``box_mm``: widest, tallest, least width, least height)."""
+    import shapely
+
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    xy = xy[np.isfinite(xy).all(axis=1)]
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    bounds = [(lo[0], lo[1], hi[0], hi[1])]
+    if corridor is not None and not corridor.is_empty:
+        bounds.append(corridor.bounds)
+    near = shapely.box(lo[0] - near_m, lo[1] - near_m, hi[0] + near_m, hi[1] + near_m)
+    track = shapely.linestrings(xy) if len(xy) > 1 else shapely.points(xy[0])
+    if field is not None:
+        for z in getattr(field, "zones", ()):
+            g = z.geometry
+            if g is not None and not g.is_empty and g.distance(track) <= near_m:
+                part = g.intersection(near)
+                if not part.is_empty:
+                    bounds.append(part.bounds)
+        area = getattr(field, "area", None)
+        if area is not None and not area.is_empty:
+            part = area.boundary.intersection(near)
+            if not part.is_empty and area.boundary.distance(track) <= near_m:
+                bounds.append(part.bounds)
+    b = np.array(bounds, dtype=float)
+    x0, y0 = b[:, 0].min(), b[:, 1].min()
+    x1, y1 = b[:, 2].max(), b[:, 3].max()
+    pad = max(0.06 * max(x1 - x0, y1 - y0), 30.0)
+    x0, x1, y0, y1 = x0 - pad, x1 + pad, y0 - pad, y1 + pad
+    w_mm, h_mm = _map_box_mm(x1 - x0, y1 - y0, box_mm)
+    want = h_mm / w_mm  # the frame's height over width, as the box's
+    w, h = x1 - x0, y1 - y0
+    if h / w < want:
+        grow = (w * want - h) / 2
+        y0, y1 = y0 - grow, y1 + grow
+    else:
+        grow = (h / want - w) / 2
+        x0, x1 = x0 - grow, x1 + grow
+    return (float(x0), float(x1), float(y0), float(y1))
+
+
+def _map_box_mm(w, h, box_mm=MAP_AXES_MM):
+    """The axes box (width, height, mm) for a frame ``w`` x ``h`` metres."""
+    wmax, hmax, wmin, hmin = box_mm
+    aspect = h / max(w, 1e-9)
+    if aspect * wmax <= hmax:
+        return wmax, max(aspect * wmax, hmin)
+    return max(hmax / aspect, wmin), hmax
+
+
+def plot_dive_map(bathy, xy, path, frame=None, field=None, corridor=None, marks=(),
+                  launch=None, recover=None, recover_radius_m=None, name="track",
+                  overwrite: bool = False, title: str | None = None):
+    """The pre-dive report's map, drawn at print size: the track ``xy`` (n, 2, the replayed
+    samples) over the hillshaded bathymetry, its drift ``corridor``, the no-go zones (named)
+    and the operating area, the start (star) and the end (hollow square), the ``launch`` and
+    ``recover`` points (x, y; the recovery radius drawn), and the findings ``marks``
+    ``(number, x, y, severity)`` numbered as in the report. ``frame``: the part shown (default
+    :func:`map_frame`); outside the raster the map is grey. The colourbar is right of the axes
+    and the legend under them."""
+    import matplotlib.patheffects as pe
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Circle
+
+    plt = _plt()
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    frame = frame or map_frame(xy, field, corridor)
+    ax_w, ax_h = _map_box_mm(frame[1] - frame[0], frame[3] - frame[2])
+    left, right, top = 19.0, 17.0, 5.0 if title else 2.0
+    # the legend right of the colourbar where the page leaves room for it, else under the axes
+    side = left + ax_w + right + MAP_LEGEND_MM <= PRINT_WIDTH_MM
+    bottom = 11.0 if side else 30.0
+    fig_w = left + ax_w + right + (MAP_LEGEND_MM if side else 0.0)
+    fig_h = top + ax_h + bottom
+    with _print_style():
+        fig = plt.figure(figsize=(fig_w * MM, fig_h * MM))
+        ax = fig.add_axes((left / fig_w, bottom / fig_h, ax_w / fig_w, ax_h / fig_h))
+        cax = fig.add_axes(((left + ax_w + 3.0) / fig_w, bottom / fig_h, 2.5 / fig_w,
+                            ax_h / fig_h))
+        ax.set_facecolor("#dcdcdc")  # no bathymetry
+        _draw_background(ax, fig, bathy, "depth", cax=cax)
+        cax.tick_params(labelsize=PRINT_FONT_PT - 0.5)
+        _map_axes(ax, frame, bathy.crs)
+        ax.tick_params(labelsize=PRINT_FONT_PT - 0.5)
+        _scale_bar(ax, frame)
+        _draw_field(ax, field, {"the track": corridor} if corridor is not None else None, None,
+                    frame=frame)
+        _zone_names(ax, field, frame)
+        halo = [pe.Stroke(linewidth=3.4, foreground="white"), pe.Normal()]
+        ax.plot(xy[:, 0], xy[:, 1], color=PATH_COLOURS[0], lw=1.4, label=name,
+                path_effects=halo, zorder=5)
+        handles, labels = ax.get_legend_handles_labels()
+        if len(xy):
+            ax.plot(*xy[0], marker="*", ms=11, color=PATH_COLOURS[0], mec="white", mew=0.8,
+                    ls="none", zorder=6)
+            ax.plot(*xy[-1], marker="s", ms=13, mfc="none", mec="black", mew=1.6, ls="none",
+                    zorder=6)
+            handles += [Line2D([], [], marker="*", ms=9, color=PATH_COLOURS[0], ls="none"),
+                        Line2D([], [], marker="s", ms=9, mfc="none", mec="black", mew=1.4,
+                               ls="none")]
+            labels += ["start of the dive", "end of the dive"]
+        if launch is not None:
+            ax.plot(*launch, marker="o", ms=17, mfc="none", mec="#6a1b9a", mew=1.6, ls="none",
+                    zorder=6)
+            handles.append(Line2D([], [], marker="o", ms=11, mfc="none", mec="#6a1b9a",
+                                  mew=1.4, ls="none"))
+            labels.append("launch point")
+        if recover is not None:
+            ax.plot(*recover, marker="x", ms=9, color="#6a1b9a", mew=1.6, ls="none", zorder=6)
+            if recover_radius_m:
+                ax.add_patch(Circle(recover, recover_radius_m, fill=False, ec="#6a1b9a",
+                                    lw=0.9, ls=":", zorder=6))
+            handles.append(Line2D([], [], marker="x", ms=8, color="#6a1b9a", mew=1.4,
+                                  ls="none"))
+            labels.append("recovery point" + (f" ({recover_radius_m:g} m radius, dotted)"
+                                              if recover_radius_m else ""))
+        ax.set_xlim(frame[0], frame[1])
+        ax.set_ylim(frame[2], frame[3])
+        marked = _numbered_marks(ax, marks)
+        handles += [h for h, _ in marked]
+        labels += [lab for _, lab in marked]
+        if title:
+            ax.set_title(title, loc="left")
+        if side:
+            fig.legend(handles, labels, loc="upper left", ncol=1, frameon=False,
+                       bbox_to_anchor=((left + ax_w + right) / fig_w, (bottom + ax_h) / fig_h),
+                       handlelength=1.8, borderaxespad=0.0)
+        else:  # under the tick labels and the axis label: a fixed distance below the axes
+            fig.legend(handles, labels, loc="upper center", ncol=3, frameon=False,
+                       bbox_to_anchor=(0.5, (bottom - 11.0) / fig_h), handlelength=1.8,
+                       columnspacing=1.2, borderaxespad=0.0)
+    return _save(fig, path, overwrite, dpi=PRINT_DPI, tight=False)
+
+
+def _zone_names(ax, field, frame):
+    """Each no-go zone's name written on it, inside the frame (white halo)."""
+    import matplotlib.patheffects as pe
+    import shapely
+
+    if field is None:
+        return
+    box = shapely.box(frame[0], frame[2], frame[1], frame[3])
+    halo = [pe.withStroke(linewidth=2.4, foreground="white")]
+    for z in getattr(field, "zones", ()):
+        if not z.name or z.geometry is None:
+            continue
+        part = z.geometry.intersection(box)
+        if part.is_empty:
+            continue
+        p = part.representative_point()
+        ax.text(p.x, p.y, str(z.name), ha="center", va="center", fontsize=PRINT_FONT_PT,
+                fontweight="bold", color="#8b0000", path_effects=halo, zorder=7, clip_on=True)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -607,7 +914,7 @@ def tsne_embedding(space, paths_features: dict, n_pool: int = TSNE_POOL_POINTS,
     start = len(idx)
     for name, m in zip(paths_features, sizes):
         z = parts[1 + list(paths_features).index(name)]
-        lab = space.gmm_.predict(z) if len(z) else np.empty(0, dtype=int)
+        lab = space.labels_w(z) if len(z) else np.empty(0, dtype=int)
         out[name] = (emb[start:start + m], lab)
         start += m
     return pool_xy, np.asarray(space.pool_labels_)[idx], out

@@ -1,7 +1,8 @@
-"""Shared by the benchmarks: where the Duxbury sample is."""
+"""Shared by the benchmarks: where the Duxbury sample is, and git for the baseline checkouts."""
 
 from __future__ import annotations
 
+import subprocess
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -17,3 +18,9 @@ def sample_path(path=None) -> Path:
         if p.exists():
             return p
     raise SystemExit("Duxbury sample not found; give --sample PATH")
+
+
+def git(*args, cwd=ROOT) -> str:
+    """``git ARGS`` in ``cwd`` (the checkout by default): its output, stripped."""
+    return subprocess.run(["git", *args], cwd=cwd, check=True, capture_output=True,
+                          text=True).stdout.strip()

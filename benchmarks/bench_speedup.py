@@ -26,7 +26,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from _common import sample_path  # noqa: E402
+from _common import sample_path, git as _git  # noqa: E402
 
 #: What one timed run executes (in a fresh interpreter, with the tree on PYTHONPATH).
 RUN = r"""
@@ -41,10 +41,6 @@ wall = time.perf_counter() - t0
 print(json.dumps({"wall_s": wall, "m_k": res.metrics["m_k"], "length_m": res.length_m}))
 """
 
-
-def _git(*args, cwd=ROOT) -> str:
-    return subprocess.run(["git", *args], cwd=cwd, check=True, capture_output=True,
-                          text=True).stdout.strip()
 
 
 def _run(tree: Path, name: str, iterations: int, seed: int, sample: Path) -> dict:

@@ -37,8 +37,11 @@ auv export "$OUT/plan.geojson" --vehicle bluerov2 -o "$OUT/dive_bluerov2.waypoin
 auv export "$OUT/plan.geojson" --vehicle sparus2 -o "$OUT/waypoints.csv" --overwrite
 
 step "5. Pre-dive check of the file the Sparus II will load"
+# the launch and recovery the dive is checked against (the report gives their lat/lon), and
+# the zones
 avoid_opts=()
 if [ -n "$AVOID" ]; then avoid_opts+=(--avoid "$AVOID"); fi
+if [ -n "$LAUNCH" ]; then avoid_opts+=(--launch "$LAUNCH" --recover launch); fi
 auv validate "$OUT/dive_sparus2.xml" --bathy "$BATHY" --vehicle sparus2 "${avoid_opts[@]}" \
     --json "$OUT/validation_sparus2.json" --profile "$OUT/profile_sparus2.png" \
     --report "$OUT/report.html" --overwrite

@@ -3,6 +3,21 @@ from pathlib import Path
 import pytest
 
 DATA = Path(__file__).parent / "data"
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _own_site_cache(tmp_path_factory):
+    """The commands' site cache in a folder of the test session, never the user's (a test that
+    gives its own --cache-dir or sets AUVMISSION_CACHE still does)."""
+    import os
+
+    old = os.environ.get("AUVMISSION_CACHE")
+    os.environ["AUVMISSION_CACHE"] = str(tmp_path_factory.mktemp("site-cache"))
+    yield
+    if old is None:
+        os.environ.pop("AUVMISSION_CACHE", None)
+    else:
+        os.environ["AUVMISSION_CACHE"] = old
 ROOT = Path(__file__).resolve().parent.parent
 CROP = DATA / "duxbury_hull_5m_200x200.tif"
 SAMPLE = ROOT / "samples" / "duxbury_hull_5m.tif"

@@ -130,6 +130,59 @@ def test_light_commands_do_not_load_the_compiled_kernels(tmp_path):
     assert out.stdout.strip() == "False"
 
 
+def test_cache_list_and_a_geometric_plan_stay_light(tmp_path):
+    """`auvmission cache list` reads only the entries' headers: no torch, scikit-learn, OR-Tools,
+    rasterio or numba (not even numpy). A geometric plan, cold and then warm from the site
+    cache, loads neither torch nor OR-Tools, and warm not scikit-learn either (the cached space
+    labels with numpy). Each checked in a fresh interpreter."""
+    import subprocess
+    import sys
+
+    from auvmission.core.cache import SiteCache
+
+    root = PKG.parent
+    cache = tmp_path / "cache"
+    SiteCache(cache).store("space", "0" * 64, {"a": 1}, site={"name": "site.tif"})
+    heavy = ("torch", "sklearn", "ortools", "rasterio", "numba", "numpy")
+    code = (
+        "import sys\n"
+        "from auvmission.cli.main import cli\n"
+        "try:\n"
+        "    cli(['cache', 'list', '--cache-dir', sys.argv[1]])\n"
+        "except SystemExit as exc:\n"
+        "    assert not exc.code, exc.code\n"
+        f"print(sorted(m for m in {heavy!r} if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code, str(cache)], capture_output=True,
+                         text=True, timeout=120, cwd=root)
+    assert out.returncode == 0, out.stderr
+    assert "1 entry" in out.stdout
+    assert out.stdout.strip().splitlines()[-1] == "[]"
+    from auvmission.terrain.synthetic import make_site
+
+    site, _ = make_site(rows=50, cols=50, seed=0).save(tmp_path)
+    code = (
+        "import sys\n"
+        "from click.testing import CliRunner\n"
+        "from auvmission.cli.main import cli\n"
+        "site, cache, out = sys.argv[1:]\n"
+        "res = CliRunner().invoke(cli, ['plan', site, '--vehicle', 'bluerov2', '--budget',\n"
+        "                               '300', '--iterations', '50', '--restarts', '1',\n"
+        "                               '--cache-dir', cache, '-o', out, '--overwrite'])\n"
+        "assert res.exit_code == 0, res.output\n"
+        "print(sorted(m for m in ('torch', 'ortools', 'sklearn') if m in sys.modules))\n"
+    )
+    runs = []
+    for _ in range(2):  # cold, then warm: each in a fresh interpreter
+        out = subprocess.run([sys.executable, "-c", code, str(site), str(tmp_path / "plan-cache"),
+                              str(tmp_path / "plan.geojson")], capture_output=True, text=True,
+                             timeout=300, cwd=root)
+        assert out.returncode == 0, out.stderr
+        runs.append(out.stdout.strip().splitlines()[-1])
+    # cold fits the space with scikit-learn; warm reads it back with numpy alone
+    assert runs == ["['sklearn']", "[]"], runs
+
+
 #: The package's layers, lowest first: a module imports only from its own layer and the layers
 #: below it. Each layer lists module-name prefixes (relative to ``auvmission``); a module belongs
 #: to the layer of its longest matching prefix. The folders read in the order the data flows;
@@ -150,7 +203,7 @@ LAYERS = (
     ("plot",),
     ("predive",),
     ("planners",),
-    ("pipeline", "campaign"),
+    ("pipeline", "campaign", "review"),
     ("link",),
     ("evaluate",),
     ("cli", "__main__"),
@@ -184,6 +237,6 @@ def test_the_packages_top_is_a_dozen_entries():
     top = sorted(p.name for p in PKG.iterdir()
                  if not p.name.startswith((".", "_")) and p.name != "py.typed"
                  and (p.suffix == ".py" or (p / "__init__.py").exists()))
-    assert len(top) <= 16, top
+    assert len(top) <= 17, top
     every_layer_used = {_layer(m) for m in MODULES}
     assert every_layer_used == set(range(len(LAYERS))), "a layer of LAYERS holds no module"

@@ -255,3 +255,20 @@ def test_cluster_pruning_is_reproducible():
 def test_bad_min_cluster_fraction(bad):
     with pytest.raises(FeatureError, match="min_cluster_fraction"):
         FeatureSpace(min_cluster_fraction=bad).fit(correlated(0, n=100))
+
+
+def test_labels_are_the_mixtures_and_need_no_scikit_learn_once_fitted():
+    """The space labels with the mixture's arrays as scikit-learn's predict does (the same
+    labels, on the pool and far from it), and a pickled space carries no scikit-learn object."""
+    import pickle
+
+    rng = np.random.default_rng(4)
+    x = np.vstack([rng.normal(size=(600, 3)), rng.normal(3.0, 0.5, size=(300, 3))])
+    space = FeatureSpace(n_pool=800, n_centres=4, n_clusters=4, random_state=2).fit(x)
+    z_w = np.vstack([space.pool_w_, 4.0 * rng.normal(size=(2000, 3))])
+    np.testing.assert_array_equal(space.labels_w(z_w), space.gmm_.predict(z_w))
+    back = pickle.loads(pickle.dumps(space))
+    assert "gmm_" not in vars(back) and "kmeans_" not in vars(back)
+    assert b"sklearn" not in pickle.dumps(space)
+    np.testing.assert_array_equal(back.labels(x), space.labels(x))
+    assert back.n_clusters_ == space.n_clusters_

@@ -10,6 +10,7 @@ from .common import (
     PlannerCommand,
     area_option,
     budget_option,
+    cache_options,
     campaign_field_options,
     check_outputs,
     check_planner,
@@ -23,6 +24,7 @@ from .common import (
     overwrite_option,
     planning_options,
     band_option,
+    tide_options,
     values_option,
     vehicle_option,
     vertical_mode_option,
@@ -32,6 +34,14 @@ from .common import (
 #: The most dives one campaign plans (``--dives``): each is planned against all the earlier
 #: ones, and every dive's plan, mission file and metrics are kept until all are written.
 MAX_DIVES = 50
+
+
+def _where(d) -> str:
+    """Where a dive starts, as the summary line says it: lat/lon, and which launch it is."""
+    ll = d["launch"]
+    how = (f"launch candidate {d['launch_candidate']}" if d["launch_candidate"] is not None
+           else ll["chosen"])
+    return f"{ll['lat']:.6f},{ll['lon']:.6f} ({how})"
 
 
 @click.command("campaign", cls=PlannerCommand)
@@ -66,11 +76,14 @@ MAX_DIVES = 50
 @band_option
 @crs_option
 @overwrite_option
+@cache_options("campaign")
+@tide_options("campaign")
 @handle_errors
 def campaign(bathy, vehicle, dives, budget, launch, recover, recover_radius, avoid, avoid_buffer,
              launch_candidates, prior, labels, uncertainty_weight, planner, features, iterations,
              time_limit, restarts, expansion, seed, params, fmt, vertical_mode, force, output,
-             area, values, raster_crs, overwrite, band):
+             area, values, raster_crs, overwrite, band, cache_dir, no_cache, water_level,
+             tide_range):
     """Plan --dives dives over BATHY, one after the other: dive k treats the features sampled
     along dives 1..k-1 (and along the --prior tracks) as collected, in its reward, its M_K and
     its metrics, so it goes where the earlier dives did not.
@@ -83,11 +96,13 @@ def campaign(bathy, vehicle, dives, budget, launch, recover, recover_radius, avo
     from ..campaign import DEFAULT_UNCERTAINTY_WEIGHT
     from ..core.errors import InputError, ValidationFailed
     from ..pipeline import build_problem, parse_params, parse_point
-    from .common import check_recover_radius_needs_point
+    from .common import check_recover_radius_needs_point, site_cache, water_levels
 
+    water_level, tide_range = water_levels(water_level, tide_range)
     check_recover_radius_needs_point(recover, recover_radius)
     kw = parse_params(params)
     check_planner(planner)
+    cache = site_cache(cache_dir, no_cache)
     if uncertainty_weight is not None and labels is None:
         raise InputError("--uncertainty-weight applies with --labels; give the labels CSV")
     if launch and launch_candidates:
@@ -114,7 +129,8 @@ def campaign(bathy, vehicle, dives, budget, launch, recover, recover_radius, avo
     base = build_problem(bathy, prof, budget, features=features, area=area, values=values,
                          crs=raster_crs, expansion_m=expansion, seed=seed,
                          avoid=list(avoid) or None, avoid_buffer_m=avoid_buffer,
-                         recover_radius_m=recover_radius, band=band)
+                         recover_radius_m=recover_radius, band=band, cache=cache,
+                         water_level_m=water_level, tide_range_m=tide_range)
     echo_warnings(base.warnings)
     b = base.bathymetry
     launches = [parse_point(q, b, "--launch") for q in launch] or None
@@ -148,7 +164,8 @@ def campaign(bathy, vehicle, dives, budget, launch, recover, recover_radius, avo
     echo_warnings(camp.warnings)
     try:
         written = _write(camp, base, prof, folder, paths, fmt, vertical_mode, force, overwrite,
-                         seed, prior, labels, weights, model)
+                         seed, prior, labels, weights, model, cache,
+                         tide=(water_level, tide_range))
     except ValidationFailed as exc:
         click.echo(exc.report.to_text())
         click.echo(f"error: {exc}", err=True)
@@ -156,8 +173,8 @@ def campaign(bathy, vehicle, dives, budget, launch, recover, recover_radius, avo
     rows = written["rows"]
     click.echo(table_markdown(rows, written["n_fits"]), nl=False)
     for d in written["dives"]:
-        click.echo(f"  dive {d['dive']}: {d['length_m']:.0f} m, {d['plan']}, {d['mission']} "
-                   f"({d['validation']})")
+        click.echo(f"  dive {d['dive']}: {d['length_m']:.0f} m from {_where(d)}, {d['plan']}, "
+                   f"{d['mission']} ({d['validation']})")
     click.echo(f"  written to {folder}")
     echo_warnings([unloadable] if unloadable else [])
 
@@ -196,7 +213,7 @@ def _outputs(output, dives, prof, fmt, overwrite, inputs):
 
 
 def _write(camp, base, prof, folder, paths, fmt, vertical_mode, force, overwrite, seed, prior,
-           labels, weights, model):
+           labels, weights, model, cache=None, tide=(0.0, None)):
     """Export every dive through the validation gate into temporary files, then write the map
     and the tables and move everything into place (nothing is left half-written)."""
     import contextlib
@@ -206,15 +223,16 @@ def _write(camp, base, prof, folder, paths, fmt, vertical_mode, force, overwrite
     from pathlib import Path
 
     from ..predive.export import export_plan
-    from ..featurespace.heldout import held_out_fits, summarise
+    from ..featurespace.heldout import summarise
     from ..core.io import atomic_write, jsonable
+    from ..pipeline import cached_held_out_fits
     from ..plot import plot_paths
 
     from ..campaign import campaign_metrics, table_markdown
 
     created = not folder.exists()
     folder.mkdir(exist_ok=True)
-    fits = held_out_fits(base, seed=seed)
+    fits = cached_held_out_fits(base, seed=seed, cache=cache)
     tmp = Path(tempfile.mkdtemp(prefix=".campaign-", dir=folder))
     moves, dives, done = [], [], False
     try:
@@ -237,17 +255,21 @@ def _write(camp, base, prof, folder, paths, fmt, vertical_mode, force, overwrite
             moves.append((t_plan, plan_path))
             t_mission = tmp / mission_path.name
             res = export_plan(plan, prof, base.bathymetry, t_mission, fmt=paths["format"],
-                              vertical_mode=vertical_mode, force=force)
+                              vertical_mode=vertical_mode, force=force,
+                              water_level_m=tide[0], tide_range_m=tide[1])
             moves.append((t_mission, mission_path))
-            ll = None if d.launch is None else base.bathymetry.xy_to_lonlat(
-                [d.launch[0]], [d.launch[1]])
+            start = d.launch if d.launch is not None else d.result.path[0]
+            ll = base.bathymetry.xy_to_lonlat([start[0]], [start[1]])
             dives.append({
                 "dive": d.index, "plan": str(plan_path), "mission": str(mission_path),
                 "format": res.fmt, "validation": res.report.verdict,
                 "length_m": float(d.result.length_m), "status": d.result.status,
                 "n_samples": int(len(d.features)),
-                "launch": None if ll is None else {"lat": float(ll[1][0]), "lon": float(ll[0][0]),
-                                                   "xy": [float(v) for v in d.launch]},
+                "launch": {"lat": float(ll[1][0]), "lon": float(ll[0][0]),
+                           "xy": [float(v) for v in start],
+                           "chosen": ("--launch" if d.launch is not None and d.candidate is None
+                                      else "--launch-candidates" if d.candidate is not None
+                                      else "informative start")},
                 "launch_candidate": None if d.candidate is None else d.candidate + 1,
                 "candidates_tried": [{"candidate": c + 1, "objective": o}
                                      for c, o in d.tried if c is not None],

@@ -386,6 +386,109 @@ def band_option(func):
     )(func)
 
 
+def _level_number(text, flag):
+    """A number of metres from ``text`` (an InputError naming ``flag`` otherwise)."""
+    from ..core.errors import InputError
+
+    try:
+        v = float(str(text).strip())
+    except ValueError:
+        v = None
+    if v is None or not math.isfinite(v):
+        raise InputError(f"{flag} {text!r}: give a finite number of metres above the raster's "
+                         "vertical datum (negative below it)")
+    return v
+
+
+def check_water_level(ctx=None, param=None, value=None):
+    """``--water-level M``: a finite number (m above the datum); None when not given (0, or a
+    plan's own); a click callback."""
+    return None if value is None else _level_number(value, "--water-level")
+
+
+def check_tide_range(ctx=None, param=None, value=None):
+    """``--tide-range LOW,HIGH``: None, or two finite numbers with LOW <= HIGH; a click
+    callback (that the water level lies within it: :func:`water_levels`)."""
+    from ..core.errors import InputError
+
+    if value is None:
+        return None
+    parts = str(value).split(",")
+    if len(parts) != 2:
+        raise InputError(f"--tide-range {value!r}: give LOW,HIGH, the lowest and highest water "
+                         "level during the dive in metres above the raster's vertical datum "
+                         "(e.g. --tide-range -0.5,1.8)")
+    lo, hi = (_level_number(p, "--tide-range") for p in parts)
+    if lo > hi:
+        raise InputError(f"--tide-range {value}: LOW {lo:g} is above HIGH {hi:g}; give the "
+                         "lowest water first")
+    return lo, hi
+
+
+def water_levels(water_level, tide_range, plan=None):
+    """``(W, (LOW, HIGH) or None)`` of a command's ``--water-level`` and ``--tide-range``,
+    checked together (the water level within the range): an InputError, one line. Neither
+    given and a ``plan`` (a SurveyPlan): the levels it was planned for (0 for a plan that
+    records none); one given: that one, the other not taken from the plan."""
+    from ..mission.model import water_levels as check
+
+    if water_level is None and tide_range is None and plan is not None:
+        water_level = getattr(plan, "water_level_m", None)
+        rng = getattr(plan, "tide_range_m", None)
+        tide_range = None if rng is None else (float(rng[0]), float(rng[1]))
+    check(water_level, tide_range)
+    return float(water_level or 0.0), tide_range
+
+
+def water_level_option(command: str):
+    """``--water-level M``: the sea surface's height above the raster's vertical datum during
+    the dive (default 0: the raster's depths are below the surface)."""
+    text = ("The sea surface's height above the bathymetry's vertical datum during the dive, in "
+            "metres (negative below it): a raster depth d is d + M below the surface. "
+            "Default 0; for a plan (.geojson), the levels it was planned for. ")
+    return click.option("--water-level", "water_level", default=None, metavar="M",
+                        callback=check_water_level, help=text + _for(command, {
+                            "plan": "The planners check the seafloor depth limits over "
+                                    "--tide-range, the depth legs are computed for this level.",
+                            "campaign": "The planners check the seafloor depth limits over "
+                                        "--tide-range, the depth legs are computed for this "
+                                        "level.",
+                            "export": "The depth legs are computed for this level, so that the "
+                                      "survey altitude holds at it; the gate replays the whole "
+                                      "--tide-range.",
+                            "validate": "The totals are replayed at this level, the limits over "
+                                        "the whole --tide-range.",
+                        }, "--water-level"))
+
+
+def tide_range_option(command: str):
+    """``--tide-range LOW,HIGH``: the lowest and highest water level during the dive."""
+    text = ("The lowest and highest water level during the dive, in metres above the "
+            "bathymetry's vertical datum (default: --water-level alone); --water-level lies "
+            "within it. ")
+    return click.option("--tide-range", "tide_range", default=None, metavar="LOW,HIGH",
+                        callback=check_tide_range, help=text + _for(command, {
+                            "plan": "Planned conservatively: the shallowest seafloor at LOW, "
+                                    "the deepest at HIGH.",
+                            "campaign": "Planned conservatively: the shallowest seafloor at "
+                                        "LOW, the deepest at HIGH; each dive is replayed over "
+                                        "it.",
+                            "validate": "Depth legs keep the minimum altitude at LOW and the "
+                                        "imaging altitude at HIGH; every depth stays within the "
+                                        "rating at HIGH. A finding names the level it fails at.",
+                            "export": "Planned (one-step) and replayed by the gate over it: "
+                                      "depth legs keep the minimum altitude at LOW and the "
+                                      "imaging altitude at HIGH, every depth within the rating "
+                                      "at HIGH.",
+                        }, "--tide-range"))
+
+
+def tide_options(command: str):
+    """``--water-level`` and ``--tide-range`` (:func:`water_level_option`,
+    :func:`tide_range_option`)."""
+    return lambda func: _apply(func, [water_level_option(command), tide_range_option(command)])
+
+
 def crs_option(func=None, *, flag: str = "--crs"):
     """The CRS of a raster that has none; ``flag`` renames it where --crs means something else."""
 
@@ -417,7 +520,7 @@ CHECKING_COMMANDS = ("validate", "upload")
 
 
 #: Every command a shared option may be declared for.
-COMMANDS = ("plan", "export", "campaign", "evaluate", "validate", "upload", "plot")
+COMMANDS = ("plan", "export", "campaign", "evaluate", "validate", "upload", "plot", "cache")
 
 
 def _for(command: str, texts: dict, option: str):
@@ -756,7 +859,10 @@ def features_option(command: str):
 def iterations_option(command: str):
     """``--iterations`` per start (default: the planner's own unless --time-limit)."""
     planned = ("Iterations per start (templates: candidates). Default: the planner's own "
-               "(10000; templates 1000) unless --time-limit is given.")
+               "(10000; templates 1000) unless --time-limit is given. A search in which no "
+               "leg has passed the vehicle's checks after max(500, 10 % of them) iterations "
+               "stops there and says what refused the legs; when the first start finds no "
+               "plan the other restarts are not run.")
     return click.option("--iterations", type=int, default=None, help=_for(command, {
         "plan": planned, "campaign": planned,
         "evaluate": "Iterations per start. Default: each planner's own (10000; templates 1000 "
@@ -898,3 +1004,61 @@ def campaign_field_options(func):
     all) and ``--recover launch`` meaning each dive's own launch."""
     return _apply(func, [opt("campaign") for opt in (
         launch_option, recover_option, recover_radius_option, avoid_option, avoid_buffer_option)])
+
+
+# The site cache (auvmission.core.cache): where a site's features, fitted feature space and
+# held-out fits are kept between runs, for every command that plans.
+
+def cache_dir_option(command: str):
+    """``--cache-dir DIR``: the site cache's folder (default: $AUVMISSION_CACHE, else the
+    user's cache folder)."""
+    default = ("Default: $AUVMISSION_CACHE, else the user's cache folder (~/.cache/auvmission "
+               "on Linux).")
+
+    def kept(what, prefix="Folder"):
+        return (f"{prefix} of the site cache: {what} of a site (a raster file) are kept "
+                "there and reused when it is planned on again with the same settings, with the "
+                f"same results. {default}")
+
+    return click.option("--cache-dir", "cache_dir", default=None, metavar="DIR",
+                        type=click.Path(file_okay=False), help=_for(command, {
+                            "plan": kept("the features, the fitted feature space and the "
+                                         "held-out fits"),
+                            "campaign": kept("the features, the fitted feature space and the "
+                                             "held-out fits"),
+                            "export": kept("the features and the fitted feature space",
+                                           "One-step export: folder"),
+                            "evaluate": kept("the features and the fitted feature space") +
+                            " (The held-out fits of an evaluation are made afresh.)",
+                            "cache": f"Folder of the site cache. {default}",
+                        }, "--cache-dir"))
+
+
+def no_cache_option(command: str):
+    """``--no-cache``: neither read nor write the site cache."""
+    def afresh(what, prefix="Neither"):
+        return (f"{prefix} read nor write the site cache: compute {what} afresh (the results "
+                "are the same).")
+
+    planned = afresh("the features, the feature space and the held-out fits")
+    return click.option("--no-cache", "no_cache", is_flag=True, default=False,
+                        help=_for(command, {
+                            "plan": planned, "campaign": planned,
+                            "export": afresh("the features and the feature space",
+                                             "One-step export: neither"),
+                            "evaluate": afresh("the features and the feature space of each "
+                                               "site"),
+                        }, "--no-cache"))
+
+
+def cache_options(command: str):
+    """``--cache-dir`` and ``--no-cache`` (:func:`cache_dir_option`, :func:`no_cache_option`)."""
+    return lambda func: _apply(func, [cache_dir_option(command), no_cache_option(command)])
+
+
+def site_cache(cache_dir=None, no_cache: bool = False):
+    """The :class:`~auvmission.core.cache.SiteCache` of a command's ``--cache-dir`` and
+    ``--no-cache``."""
+    from ..core.cache import SiteCache
+
+    return SiteCache.from_options(cache_dir, no_cache)

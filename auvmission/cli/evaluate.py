@@ -12,6 +12,7 @@ from .common import (
     PlannerCommand,
     area_option,
     budget_option,
+    cache_options,
     check_outputs,
     crs_option,
     echo_warnings,
@@ -110,17 +111,33 @@ def _numbers(text, flag, kind=float, example="1000,2500,5000,10000"):
               "nearest the centres of the raster's four quadrants), by held-out M_K and M_C "
               "over --runs seeds; writes campaign.json and campaign.md.")
 @launch_candidates_option("evaluate")
+@click.option("--baseline", "baseline", default=None,
+              type=click.Choice(["lawnmower", "broad-grid"]),
+              help="Also score a baseline on the same held-out fits: 'lawnmower' (a full-coverage "
+              "lawnmower along the site's long axis, its prefix of each budget, and the budget "
+              "equivalence: the lawnmower length that reaches each planner's held-out M_K and "
+              "M_C, as a ratio to the budget) or 'broad-grid' (the paper's five-segment broad "
+              "grid of each budget). Writes a table into results.md / sweep.md, the numbers "
+              "into results.json / sweep.json and baseline_equivalence.png.")
+@click.option("--line-spacing", "line_spacing", type=float, default=None, metavar="M",
+              help="Lawnmower line spacing (m). Default: the camera's across-track footprint at "
+              "the survey altitude less --side-overlap.")
+@click.option("--side-overlap", "side_overlap", type=float, default=20.0, show_default=True,
+              metavar="PCT", help="Side overlap of neighbouring lawnmower lines' image swaths "
+              "(%), for the default line spacing.")
 @field_options
 @area_option
 @values_option
 @band_option
 @crs_option
 @overwrite_option
+@cache_options("evaluate")
 @handle_errors
 def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat, iterations,
              time_limit, restarts, transects, jobs, scheduler, resume, seed, params, eval_centres,
              eval_fits, k_sweep, output, no_figures, campaign, launch_candidates, launch, recover,
-             recover_radius, avoid, avoid_buffer, area, values, raster_crs, overwrite, band):
+             recover_radius, avoid, avoid_buffer, area, values, raster_crs, overwrite, band,
+             cache_dir, no_cache, baseline=None, line_spacing=None, side_overlap=20.0):
     """Run every planner --runs times over BATHY and compare them with the mean of --transects
     random transects (L_B): writes results.json, results.md and the figures into -o FOLDER, and
     prints the tables.
@@ -149,13 +166,15 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
     from ..evaluate import evaluate as run_evaluation
     from ..evaluate.campaign import OUTPUTS as CAMPAIGN_OUTPUTS
     from ..featurespace.heldout import HeldOutFits
-    from .common import check_recover_radius_needs_point
+    from ..evaluate.baselines import EQUIVALENCE_FIGURE
+    from .common import check_recover_radius_needs_point, site_cache
 
     check_recover_radius_needs_point(recover, recover_radius)
+    cache = site_cache(cache_dir, no_cache)
 
     # every name an evaluation may write into the folder, whichever kind it is
     writes = ("results.json", "results.md", *FIGURES, JOURNAL, "sweep.json", "sweep.md",
-              "budget_sweep.png", *CAMPAIGN_OUTPUTS)
+              "budget_sweep.png", *CAMPAIGN_OUTPUTS, EQUIVALENCE_FIGURE)
     check_outputs({"BATHY": bathy, "--habitat": habitat, "--features": features,
                    "--launch-candidates": launch_candidates, "--avoid": avoid, "--area": area,
                    "--vehicle": vehicle}, {"-o": [Path(output) / n for n in writes]})
@@ -179,12 +198,23 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
               params=_planner_params(params, names), n_fits=eval_fits, eval_centres=eval_centres,
               k_sweep=_numbers(k_sweep, "--k-sweep", int, "5,10,20"), scheduler=scheduler)
     HeldOutFits(n_fits=eval_fits, n_centres=eval_centres, k_sweep=tuple(kw["k_sweep"]))  # checks
+    if baseline is not None:
+        if several:
+            raise InputError("--baseline compares with the planners on one site; give one BATHY")
+        if campaign or launch_candidates:
+            raise InputError("--baseline does not apply with --campaign")
+        if line_spacing is not None and not (line_spacing > 0):
+            raise InputError(f"--line-spacing {line_spacing:g}: give a positive distance in m")
+        if not 0.0 <= side_overlap < 100.0:
+            raise InputError(f"--side-overlap {side_overlap:g}: give a percentage in [0, 100)")
+    elif line_spacing is not None:
+        raise InputError("--line-spacing applies with --baseline lawnmower")
     if campaign or launch_candidates:
         if several:
             raise InputError("--campaign compares dives on one site; give one BATHY")
         return _campaign(sites[0], vehicle, budget, sweep, names, kw, features, area, values,
                          raster_crs, launch, recover, recover_radius, avoid, avoid_buffer,
-                         launch_candidates, campaign, output, overwrite, band)
+                         launch_candidates, campaign, output, overwrite, band, cache)
     folder = check_results_folder(output, overwrite or resume, sweep=sweep and not several)
     journal_path = folder / JOURNAL
     if journal_path.exists() and not (resume or overwrite):
@@ -200,7 +230,8 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
         # A Dask cluster is started (or reached) first: its workers start while the problems
         # are built here.
         with make_scheduler(scheduler, jobs) as sch:
-            problems = [spec.build() for spec in specs]  # at the largest budget of a sweep
+            # at the largest budget of a sweep
+            problems = [spec.build(cache=cache) for spec in specs]
             for b, problem in zip(sites, problems):
                 warnings = []
                 for bud in (blist or [problem.budget_m]):
@@ -214,6 +245,14 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
             journal = Journal(journal_path, resume=resume)
             journal.write()
             kw["scheduler"] = sch
+            fits = None
+            if baseline is not None:
+                # the planners' held-out fits, fitted once here and shared with the baseline
+                from ..featurespace.heldout import held_out_fits
+
+                fits = held_out_fits(problems[0], seed=seed, n_fits=eval_fits,
+                                     n_centres=eval_centres, k_sweep=kw["k_sweep"])
+                kw["held_out"] = fits
             if several:
                 result = evaluate_site_list(problems, names, blist or [budget], journal=journal,
                                             **kw)
@@ -231,6 +270,12 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
         sys.exit(code)
     if journal.resumed:
         click.echo(f"{journal.resumed} task(s) taken from {journal_path}", err=True)
+    if baseline is not None:
+        from ..evaluate.runner import attach_baseline
+
+        click.echo(f"scoring the {baseline} baseline ...", err=True)
+        attach_baseline(result, problems[0], fits, baseline, line_spacing=line_spacing,
+                        overlap=side_overlap / 100.0, seed=seed)
     written = result.save(output, overwrite=replace) if several else \
         result.save(output, overwrite=replace, figures=not no_figures)
     click.echo(result.to_markdown())
@@ -239,7 +284,7 @@ def evaluate(bathy, vehicle, budget, budgets, planners, runs, features, habitat,
 
 def _campaign(bathy, vehicle, budget, sweep, names, kw, features, area, values, raster_crs,
               launch, recover, recover_radius, avoid, avoid_buffer, candidates, campaign, output,
-              overwrite, band=None):
+              overwrite, band=None, cache=None):
     """``evaluate --campaign``: one dive of 2B against two dives of B."""
     from ..core.errors import InputError
     from ..evaluate.campaign import OUTPUTS, compare_one_and_two_dives
@@ -259,7 +304,7 @@ def _campaign(bathy, vehicle, budget, sweep, names, kw, features, area, values, 
     problem = build_problem(bathy, vehicle, budget, features=features, area=area, values=values,
                             crs=raster_crs, seed=kw["seed"], avoid=list(avoid) or None,
                             avoid_buffer_m=avoid_buffer, recover_radius_m=recover_radius,
-                            band=band)
+                            band=band, cache=cache)
     echo_warnings(problem.warnings)
     cands = None
     if candidates:

@@ -11,6 +11,7 @@ from .common import (
     PlannerCommand,
     area_option,
     budget_option,
+    cache_options,
     check_outputs,
     check_planner,
     crs_option,
@@ -24,6 +25,7 @@ from .common import (
     plan_raster,
     planning_options,
     band_option,
+    tide_options,
     values_option,
     vehicle_option,
     vertical_mode_option,
@@ -54,11 +56,13 @@ from .common import (
 @band_option
 @crs_option(flag="--bathy-crs")
 @overwrite_option
+@cache_options("export")
+@tide_options("export")
 @handle_errors
 def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, force, report_path,
            budget, planner, features, iterations, time_limit, restarts, expansion, seed, params,
            plan_out, launch, recover, recover_radius, avoid, avoid_buffer, area, values,
-           raster_crs, overwrite, band):
+           raster_crs, overwrite, band, cache_dir, no_cache, water_level, tide_range):
     """Write SOURCE as VEHICLE's mission file, after replaying it against the bathymetry.
 
     SOURCE is a survey plan (.geojson from `auvmission plan`; its bathymetry is found from the
@@ -76,6 +80,10 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
     from ..terrain.resolution import check_resolution
     from ..vehicle.profile import load_vehicle
 
+    from .common import water_levels
+
+    given_levels = (water_level, tide_range)
+    water_level, tide_range = water_levels(water_level, tide_range)
     one_step = not is_plan_file(source)
     # --plan-out is written by a one-step export only
     check_outputs({"SOURCE": source, "--bathy": bathy_path, **plan_raster(source, bathy_path),
@@ -103,6 +111,8 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
                 raise InputError(f"{flag} applies when planning; {source} is a plan already "
                                  "(plan again with it, or export the bathymetry in one step)")
         plan = SurveyPlan.load(source)
+        # the levels the plan was made for, unless given
+        water_level, tide_range = water_levels(*given_levels, plan=plan)
         bathy = plan_bathymetry(plan, source, bathy_path, values=values, crs=raster_crs,
                                 warn=lambda w: echo_warnings([w]), band=band)
         if plan.budget_m:
@@ -117,16 +127,18 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
             raise InputError(f"{source}: not a plan (.geojson); for a one-step export from "
                              "bathymetry give --budget (m) and --planner")
         from ..pipeline import build_problem, parse_params, run_planner
-        from .common import check_recover_radius_needs_point
+        from .common import check_recover_radius_needs_point, site_cache
 
         check_recover_radius_needs_point(recover, recover_radius)
         check_planner(planner)
         kw = parse_params(params)
+        cache = site_cache(cache_dir, no_cache)
         problem = build_problem(source, prof, budget, features=features, area=area,
                                 values=values, crs=raster_crs, seed=seed, launch=launch,
                                 recover=recover, recover_radius_m=recover_radius,
                                 expansion_m=expansion, avoid=list(avoid) or None,
-                                avoid_buffer_m=avoid_buffer, band=band)
+                                avoid_buffer_m=avoid_buffer, band=band, cache=cache,
+                                water_level_m=water_level, tide_range_m=tide_range)
         echo_warnings(problem.warnings)
         _, plan = run_planner(problem, planner, iterations=iterations, time_limit=time_limit,
                               restarts=restarts, seed=seed, params=kw, progress=True)
@@ -136,7 +148,8 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
             click.echo(f"plan written to {plan_out}")
     try:
         res = export_plan(plan, prof, bathy, output, fmt=fmt, vertical_mode=vertical_mode,
-                          force=force, overwrite=overwrite, field=field, **opts)
+                          force=force, overwrite=overwrite, field=field,
+                          water_level_m=water_level, tide_range_m=tide_range, **opts)
     except ValidationFailed as exc:
         click.echo(exc.report.to_text())
         click.echo(f"error: {exc}", err=True)
@@ -185,5 +198,6 @@ def export(source, vehicle, output, fmt, bathy_path, vertical_mode, csv_crs, for
         from ..predive.report import write_report
 
         write_report(report_path, rep, bathy, prof, field or plan.field_geometry(),
-                     mission_path=res.path, overwrite=overwrite)
+                     mission_path=res.path, overwrite=overwrite, forced=bool(force),
+                     launch=plan.launch, recover=plan.recover)
         click.echo(f"  report          {report_path}")

@@ -11,8 +11,52 @@ def _row(key: str, value) -> str:
     return f"{key:<16} {value}"
 
 
-def describe(bathy) -> list[str]:
-    """The lines ``info`` prints for a loaded :class:`~auvmission.terrain.bathymetry.Bathymetry`."""
+#: Metadata keys (dataset or band, any case) that name a raster's vertical datum.
+DATUM_KEYS = ("vertical_datum", "verticaldatum", "vert_datum", "vertical_crs", "vertical_cs",
+              "vertical_reference", "height_datum", "depth_datum", "sounding_datum",
+              "chart_datum")
+#: What ``info`` says of a raster that names no vertical datum.
+UNKNOWN_DATUM = "unknown (depths are taken as below the sea surface at --water-level 0)"
+
+
+def vertical_datum(path) -> tuple:
+    """``(name, where)`` of the vertical datum the raster at ``path`` names: the vertical part
+    of a compound CRS (``VERT_CS``/``VERTCRS`` in its WKT), else a metadata tag such as
+    ``VERTICAL_DATUM``; ``(None, "")`` where it names none (or cannot be read here: the
+    reading of the depths says why)."""
+    import re
+
+    import rasterio
+
+    try:
+        with rasterio.open(path) as src:
+            wkt = src.crs.to_wkt() if src.crs is not None else ""
+            tags = [("metadata", src.tags())] + [(f"band {b} metadata", src.tags(b))
+                                                 for b in src.indexes]
+    except Exception:  # noqa: BLE001 - Bathymetry.open says what is wrong with the file
+        return None, ""
+    m = re.search(r'\b(?:VERT_CS|VERTCRS|VERTICALCRS)\s*\[\s*"([^"]*)"', wkt or "")
+    if m:
+        return m.group(1) or "unnamed", "the raster's compound CRS"
+    for where, found in tags:
+        for k, v in (found or {}).items():
+            key = re.sub(r"[^a-z]", "_", str(k).lower()).strip("_")
+            if (key in DATUM_KEYS or key.replace("_", "") in DATUM_KEYS) and str(v).strip():
+                return " ".join(str(v).split())[:80], f"{where} {k}"
+    return None, ""
+
+
+def datum_words(name, where) -> str:
+    """The ``vertical datum`` row of ``info``."""
+    if name is None:
+        return UNKNOWN_DATUM
+    return (f"{name} (from {where}); depths are below it: give the sea surface's height above "
+            "it during the dive with --water-level")
+
+
+def describe(bathy, datum=None) -> list[str]:
+    """The lines ``info`` prints for a loaded :class:`~auvmission.terrain.bathymetry.Bathymetry`
+    (``datum``: :func:`vertical_datum` of its file, else not said)."""
     from ..terrain.resolution import budgets_served
 
     xres, yres = bathy.res
@@ -38,6 +82,8 @@ def describe(bathy) -> list[str]:
         _row("valid", f"{valid} cells ({100 * bathy.valid_fraction:.1f} %)"),
         _row("values", f"{bathy.values}: {bathy.values_reason}"),
     ]
+    if datum is not None:
+        lines.append(_row("vertical datum", datum_words(*datum)))
     for note in bathy.notes:
         lines.append(_row("note", note))
     if bathy.sha256:
@@ -56,10 +102,12 @@ def info(bathy, values, raster_crs, area, band):
     """Describe the bathymetry raster BATHY (any GDAL raster, e.g. a GeoTIFF).
 
     Prints its CRS, size, resolution (m), bounds, depth range (m, positive down), the fraction
-    of valid cells, how the values were read (elevations or depths, and why) and any
+    of valid cells, how the values were read (elevations or depths, and why), the vertical
+    datum the depths are below where the raster names one (its CRS or metadata; else unknown,
+    and the depths are taken as below the sea surface at --water-level 0) and any
     normalisation applied, such as a reprojection of a lon/lat raster to UTM.
     """
     from ..terrain.bathymetry import Bathymetry
 
     b = Bathymetry.open(bathy, values=values, crs=raster_crs, area=area, band=band)
-    click.echo("\n".join(describe(b)))
+    click.echo("\n".join(describe(b, datum=vertical_datum(bathy))))

@@ -27,9 +27,11 @@ COMMANDS = [
     ("validate", "validate"),
     ("upload", "upload"),
     ("download", "download"),
+    ("review", "review"),
     ("evaluate", "evaluate"),
     ("campaign", "campaign"),
     ("plot", "plot"),
+    ("cache", "cache"),
 ]
 
 

@@ -8,6 +8,7 @@ from .common import (
     PlannerCommand,
     area_option,
     budget_option,
+    cache_options,
     check_outputs,
     check_planner,
     crs_option,
@@ -19,6 +20,7 @@ from .common import (
     overwrite_option,
     planning_options,
     band_option,
+    tide_options,
     values_option,
     vehicle_option,
 )
@@ -37,7 +39,7 @@ def _pair(text, what):
     return vals
 
 
-def _checked_items(survey, problem) -> list:
+def _checked_items(survey, problem, water_level_m: float = 0.0) -> list:
     """What the plan was made against, as `validate` says it (:func:`field_items`): the area
     and each zone with its file, SHA-256 and buffer, and the least clearance of the track the
     validator replays (turn arcs included), or of the planned legs where it cannot be
@@ -54,7 +56,8 @@ def _checked_items(survey, problem) -> list:
     xy = np.asarray(survey.waypoints, dtype=float)
     if fg is not None and not fg.empty:
         try:
-            xy = replayed_xy(Mission.from_plan(survey, problem.vehicle, problem.bathymetry),
+            xy = replayed_xy(Mission.from_plan(survey, problem.vehicle, problem.bathymetry,
+                                               water_level_m=water_level_m),
                              problem.bathymetry, problem.vehicle)
         except InputError:
             pass  # the planned legs, straight
@@ -78,38 +81,44 @@ def _checked_items(survey, problem) -> list:
 @band_option
 @crs_option
 @overwrite_option
+@cache_options("plan")
+@tide_options("plan")
 @handle_errors
 def plan(bathy, vehicle, budget, planner, features, start, start_latlon, launch, recover,
          recover_radius, avoid, avoid_buffer, iterations, time_limit, restarts, expansion, seed,
-         habitat, params, output, area, values, raster_crs, overwrite, band):
+         habitat, params, output, area, values, raster_crs, overwrite, band, cache_dir,
+         no_cache, water_level, tide_range):
     """Plan a survey over BATHY that explores its feature space within --budget metres, flyable
     by --vehicle, and save it as GeoJSON (-o plan.geojson).
 
     The summary gives M_K and M_C twice: held-out (on 5 feature-space fits the planner never
     saw: the numbers to quote) and in-sample (on the centres and mixture it optimised against)."""
-    from ..featurespace.heldout import held_out_fits, summarise
+    from ..featurespace.heldout import summarise
     from ..core.io import check_output
-    from ..pipeline import build_problem, parse_params, run_planner
+    from ..pipeline import build_problem, cached_held_out_fits, parse_params, run_planner
 
-    from .common import check_recover_radius_needs_point
+    from .common import check_recover_radius_needs_point, site_cache, water_levels
 
+    water_level, tide_range = water_levels(water_level, tide_range)
     check_recover_radius_needs_point(recover, recover_radius)
     check_outputs({"BATHY": bathy, "--habitat": habitat, "--features": features, "--area": area,
                    "--avoid": avoid, "--vehicle": vehicle}, {"-o": output})
     check_output(output, overwrite)
     kw = parse_params(params)
     check_planner(planner)
+    cache = site_cache(cache_dir, no_cache)
     s = _pair(start, "--start") if start is not None else None
     ll = _pair(start_latlon, "--start-latlon") if start_latlon is not None else None
     problem = build_problem(bathy, vehicle, budget, features=features, area=area, values=values,
                             crs=raster_crs, start=s, start_latlon=ll, expansion_m=expansion,
                             habitat=habitat, seed=seed, launch=launch, recover=recover,
                             recover_radius_m=recover_radius, avoid=list(avoid) or None,
-                            avoid_buffer_m=avoid_buffer, band=band)
+                            avoid_buffer_m=avoid_buffer, band=band, cache=cache,
+                            water_level_m=water_level, tide_range_m=tide_range)
     echo_warnings(problem.warnings)
     result, survey = run_planner(problem, planner, iterations=iterations, time_limit=time_limit,
                                  restarts=restarts, seed=seed, params=kw, progress=True)
-    fits = held_out_fits(problem, seed=seed)
+    fits = cached_held_out_fits(problem, seed=seed, cache=cache)
     held = summarise(fits.score(result.path, problem.features, problem.sample_spacing_m))
     survey.metrics["held_out"] = {**held, "n_fits": fits.n_fits, "n_centres": fits.n_centres,
                                   "seeds": fits.seeds_}
@@ -150,5 +159,5 @@ def plan(bathy, vehicle, budget, planner, features, start, start_latlon, launch,
     for k, v in rows:
         click.echo(f"  {k:<{width}}  {v}")
     # its own column: the rows above keep their alignment
-    for i, item in enumerate(_checked_items(survey, problem)):
+    for i, item in enumerate(_checked_items(survey, problem, water_level)):
         click.echo(f"  {'checked against' if i == 0 else '':<15}  {item}")

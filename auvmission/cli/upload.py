@@ -16,6 +16,7 @@ from .common import (
     handle_errors,
     interruption,
     band_option,
+    tide_options,
     values_option,
     vehicle_option,
 )
@@ -74,9 +75,11 @@ def _what_it_holds(link):
 @values_option
 @band_option
 @crs_option
+@tide_options("upload")
 @handle_errors
 def upload(mission_file, url, bathy_path, vehicle, force, launch, recover, recover_radius, area,
-           avoid, avoid_buffer, timeout, baud, values, raster_crs, band):
+           avoid, avoid_buffer, timeout, baud, values, raster_crs, band, water_level,
+           tide_range):
     """Validate MISSION_FILE (.waypoints or .plan) and load it onto the vehicle at --connect
     over the MAVLink mission protocol, then read it back and compare it item by item.
 
@@ -99,6 +102,9 @@ def upload(mission_file, url, bathy_path, vehicle, force, launch, recover, recov
     from ..predive.validate import bathymetry_for_mission, validate_file
     from ..vehicle.profile import load_vehicle
 
+    from .common import water_levels
+
+    water_level, tide_range = water_levels(water_level, tide_range)
     check_url(url, baud)  # a URL that cannot be a link is refused before the validation
     prof = load_vehicle(vehicle)
     mission = formats.read(mission_file)
@@ -113,7 +119,8 @@ def upload(mission_file, url, bathy_path, vehicle, force, launch, recover, recov
     echo_warnings(check_field_on_raster(field, bathy.bounds, bathy.crs))
     ends = dive_ends(bathy, prof, launch, recover, recover_radius, mission=mission,
                      path=mission_file)
-    report = validate_file(mission_file, bathy, prof, mission=mission, field=field, **ends)
+    report = validate_file(mission_file, bathy, prof, mission=mission, field=field,
+                           water_level_m=water_level, tide_range_m=tide_range, **ends)
     click.echo(report.to_text() if report.findings else f"validation: {report.verdict}")
     n_errors = len(report.errors)
     if not report.passed and not force:

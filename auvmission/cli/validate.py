@@ -17,6 +17,7 @@ from .common import (
     overwrite_option,
     plan_raster,
     band_option,
+    tide_options,
     values_option,
     vehicle_option,
 )
@@ -42,10 +43,11 @@ from .common import (
 @band_option
 @crs_option
 @overwrite_option
+@tide_options("validate")
 @handle_errors
 def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, report_path, launch,
              recover, recover_radius, area, avoid, avoid_buffer, values, raster_crs, overwrite,
-             band):
+             band, water_level, tide_range):
     """Replay MISSION_FILE (any mission file, or a plan from `auvmission plan`, turned into the
     vehicle's mission as `export` would) against the bathymetry and the vehicle before a dive.
 
@@ -67,6 +69,10 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
     from ..predive.validate import bathymetry_for_mission, validate, validate_file
     from ..vehicle.profile import load_vehicle
 
+    from .common import water_levels
+
+    given_levels = (water_level, tide_range)
+    water_level, tide_range = water_levels(water_level, tide_range)
     plan_file = fmt is None and is_survey_plan(mission_file)
     check_outputs({"MISSION_FILE": mission_file, "--bathy": bathy_path,
                    **(plan_raster(mission_file, bathy_path) if plan_file else {}),
@@ -85,14 +91,17 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
 
     if plan_file:
         plan = SurveyPlan.load(mission_file)
+        # the levels the plan was made for, unless given
+        water_level, tide_range = water_levels(*given_levels, plan=plan)
         bathy = plan_bathymetry(plan, mission_file, bathy_path, values=values, crs=raster_crs,
                                 band=band)
         field = given_field(bathy.crs, prof.zone_buffer_m) or plan.field_geometry()
-        mission = Mission.from_plan(plan, prof, bathy)
+        mission = Mission.from_plan(plan, prof, bathy, water_level_m=water_level)
         echo_warnings(check_field_on_raster(field, bathy.bounds, bathy.crs))
         ends = dive_ends(bathy, prof, launch, recover, recover_radius, plan=plan,
                          path=mission_file)
-        report = validate(mission, bathy, prof, source=str(mission_file), field=field, **ends)
+        report = validate(mission, bathy, prof, source=str(mission_file), field=field,
+                          water_level_m=water_level, tide_range_m=tide_range, **ends)
     else:
         if bathy_path is None:
             raise InputError(f"{mission_file}: validating a mission file needs the bathymetry of "
@@ -112,7 +121,7 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
         ends = dive_ends(bathy, prof, launch, recover, recover_radius, mission=mission,
                          path=mission_file)
         report = validate_file(mission_file, bathy, prof, fmt=fmt, mission=mission, field=field,
-                               **ends)
+                               water_level_m=water_level, tide_range_m=tide_range, **ends)
     click.echo(report.to_text())
     if json_path:
         with atomic_write(json_path, overwrite) as fh:
@@ -127,7 +136,8 @@ def validate(mission_file, bathy_path, vehicle, fmt, json_path, profile_path, re
         from ..predive.report import write_report
 
         write_report(report_path, report, bathy, prof, field, mission_path=mission_file,
-                     overwrite=overwrite, profile_png=profile_path)
+                     overwrite=overwrite, profile_png=profile_path, mission=mission,
+                     launch=ends.get("launch"), recover=ends.get("recover"))
         click.echo(f"pre-dive report written to {report_path}")
     sys.exit(0 if report.passed else 1)
 

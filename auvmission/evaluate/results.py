@@ -27,6 +27,7 @@ from .. import __version__
 from .. import plot
 from ..core.errors import InputError, OutputExistsError
 from ..core.io import atomic_write, jsonable
+from .baselines import EQUIVALENCE_FIGURE, plot_equivalence
 from .records import BASELINE, BaselineRecord, RunRecord
 
 #: Metrics of the in-sample table: key -> (row label, better: "max" | "min" | None, decimals).
@@ -125,6 +126,8 @@ class EvaluationResult:
     created: str = field(default_factory=lambda: _dt.datetime.now(_dt.timezone.utc)
                          .replace(microsecond=0).isoformat())
     problem: object = field(default=None, repr=False, compare=False)  # not saved
+    #: a :class:`~.baselines.BaselineStudy` (``evaluate --baseline``), or None
+    baseline_study: object = field(default=None, repr=False, compare=False)
 
     # ----------------------------------------------------------------- summaries
     @property
@@ -259,6 +262,8 @@ class EvaluationResult:
                      f"Ran in {self.wall_s:.0f} s on {m.get('cpu') or m.get('machine')} "
                      f"({m.get('cpu_count')} CPUs, {m.get('jobs')} worker(s)), "
                      f"{m.get('platform')}.")
+        if self.baseline_study is not None:
+            lines += [""] + self.baseline_study.markdown([float(p["budget_m"])])
         fails = self.failures
         if fails:
             lines += ["", "## Failed runs", ""]
@@ -281,6 +286,8 @@ class EvaluationResult:
             "failures": self.failures,
             "runs": [r.to_dict() for r in self.runs],
             "baseline": self.baseline.to_dict(),
+            **({"baseline_study": self.baseline_study.to_dict()}
+               if self.baseline_study is not None else {}),
         })
 
     @classmethod
@@ -372,6 +379,11 @@ class EvaluationResult:
         written = [folder / "results.json", folder / "results.md"]
         written += self.write_figures(folder, overwrite=overwrite, which=which,
                                       tsne_points=tsne_points)
+        if self.baseline_study is not None and figures is True:
+            site = Path(self.problem_info.get("bathymetry") or "site").name
+            written.append(Path(plot_equivalence(
+                self.baseline_study, folder / EQUIVALENCE_FIGURE, overwrite=overwrite,
+                title=f"{site}: held-out M_K against distance flown")))
         return written
 
 

@@ -20,6 +20,7 @@ from ..core.errors import AuvMissionError, InputError
 from ..featurespace.heldout import DEFAULT_K, DEFAULT_K_SWEEP, MIN_FITS, HeldOutFits, held_out_fits
 from ..core.io import jsonable
 from ..planners import Termination, default_iterations, get_planner, planner_names
+from .baselines import DEFAULT_SIDE_OVERLAP, baseline_study
 from .journal import Journal, entry_key
 from .records import BASELINE, path_records
 from .results import EvaluationResult
@@ -43,7 +44,7 @@ from .tasks import (
 __all__ = ["PAPER_BUDGETS", "Cell", "Options", "ProblemSpec", "Task", "as_problem",
            "check_planners", "error_text", "evaluate", "evaluate_sites", "execute", "lost",
            "machine_info", "problem_info", "run_cells", "run_seed", "run_task", "transect_seed",
-           "with_budget"]
+           "with_budget", "attach_baseline"]
 
 #: The paper's budgets (m).
 PAPER_BUDGETS = (1000.0, 2500.0, 5000.0, 10000.0)
@@ -315,3 +316,23 @@ def evaluate_sites(sites, planners, budgets, expansion_m=None, runs: int = 10,
                 results[(i, b)] = assemble(cells[(i, b)], options, fits, machine,
                                            time.perf_counter() - t_start)
     return results, errors
+
+
+def attach_baseline(result, problem, fits, kind: str = "lawnmower", line_spacing=None,
+                    overlap=None, seed: int = 0):
+    """Score the baseline ``kind`` (:mod:`.baselines`) against an evaluation's planners on the
+    same held-out ``fits`` and attach it to ``result`` (an EvaluationResult, or a
+    BudgetSweepResult and each of its budgets' results), whose tables, JSON and figures then
+    carry it. ``problem``: the site's problem (at the largest budget). Returns the study."""
+    if fits is None:
+        raise InputError("a baseline is scored on the planners' held-out fits: evaluate with "
+                         "held-out metrics")
+    per_budget = result.results if hasattr(result, "results") else \
+        {float(result.problem_info["budget_m"]): result}
+    study = baseline_study(problem, per_budget, fits, kind, line_spacing=line_spacing,
+                           overlap=DEFAULT_SIDE_OVERLAP if overlap is None else overlap,
+                           seed=seed)
+    result.baseline_study = study
+    for r in per_budget.values():
+        r.baseline_study = study
+    return study

@@ -6,13 +6,14 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import __version__
 from .. import plot
 from ..core.errors import InputError
 from ..core.io import atomic_write, jsonable
+from .baselines import EQUIVALENCE_FIGURE, plot_equivalence
 from .records import BASELINE
 from .results import HELD_OUT_ROWS, TABLE_ROWS, check_folder, markdown_table
 from .runner import (
@@ -34,6 +35,8 @@ class BudgetSweepResult:
     results: dict  # budget (float) -> EvaluationResult
     errors: dict  # budget (float) -> error text (the problem could not be built)
     planners: list
+    #: a :class:`~.baselines.BaselineStudy` (``evaluate --baseline``), or None
+    baseline_study: object = field(default=None, repr=False, compare=False)
 
     def _cell(self, budget, name, key, held_out):
         res = self.results.get(budget)
@@ -81,6 +84,8 @@ class BudgetSweepResult:
             lines += ["## Budgets not evaluated", ""]
             lines += [f"- {b:g} m: {e}" for b, e in self.errors.items()]
             lines.append("")
+        if self.baseline_study is not None:
+            lines += self.baseline_study.markdown()
         for b in self.budgets:
             res = self.results.get(b)
             if res is not None and res.failures:
@@ -98,6 +103,8 @@ class BudgetSweepResult:
             "errors": {f"{b:g}": e for b, e in self.errors.items()},
             "machine": next(iter(self.results.values())).machine if self.results else
             machine_info(),
+            **({"baseline_study": self.baseline_study.to_dict()}
+               if self.baseline_study is not None else {}),
         })
 
     def save(self, folder, overwrite: bool = False, figures=True) -> list:
@@ -126,6 +133,10 @@ class BudgetSweepResult:
             written.append(Path(plot.plot_budget_sweep(self.budgets, self.stats(),
                                                        folder / "budget_sweep.png",
                                                        overwrite=overwrite)))
+        if figures and self.baseline_study is not None:
+            written.append(Path(plot_equivalence(self.baseline_study,
+                                                 folder / EQUIVALENCE_FIGURE,
+                                                 overwrite=overwrite)))
         return written
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.errors import FeatureError
+from . import kernels
 
 #: Largest (n_candidates x chunk) block of squared distances held at once (float64 entries).
 BRUTE_BLOCK = 1 << 18
@@ -123,11 +124,9 @@ class NearestTracker:
     centres.
 
     ``exact=True`` (the default) gives the distances of :func:`farthest_first`. ``exact=False``
-    is the planners' fast mode: squared distances from one single-precision matrix product per
-    update, ``|c|^2 + min_z (|z|^2 - 2 z.c)``, laid out so the minimum runs over the leading
-    axis (numpy's fast reduction); its error (about 1e-7 of ``|z|^2``) matters only for
-    near-identical points, which cannot change which location is the most novel. :attr:`sq` holds the squared distances,
-    :attr:`distances` their square roots.
+    is the planners' fast mode: squared distances in double precision from the compiled
+    :func:`auvmission.featurespace.kernels.collect` (the candidates in its vector lanes).
+    :attr:`sq` holds the squared distances, :attr:`distances` their square roots.
     """
 
     def __init__(self, candidates_w, exact: bool = True):
@@ -137,10 +136,7 @@ class NearestTracker:
         self.sq = np.full(n, np.inf)
         self.n_collected = 0
         if not self.exact:
-            c = self.candidates_w
-            self.candidates_sq = np.einsum("ij,ij->i", c, c)
-            self._c_aug_t = np.ascontiguousarray(np.column_stack([c, np.ones(n)]).T,
-                                                 dtype=np.float32)
+            self._cand_t = np.ascontiguousarray(self.candidates_w.T, dtype=np.float64)
 
     def __len__(self):
         return self.candidates_w.shape[0]
@@ -149,20 +145,13 @@ class NearestTracker:
     def distances(self) -> np.ndarray:
         return np.sqrt(np.maximum(self.sq, 0.0))
 
-    def _new_sq(self, new) -> np.ndarray:
-        if self.exact:
-            return farthest_first(self.candidates_w, new) ** 2
-        z_aug = np.column_stack([-2.0 * new, np.einsum("ij,ij->i", new, new)]).astype(np.float32)
-        d2 = (z_aug @ self._c_aug_t).min(axis=0).astype(np.float64)
-        d2 += self.candidates_sq
-        return d2
-
     def peek_sq(self, new_collected_w) -> np.ndarray:
         """The squared distances an :meth:`update` with these features would give."""
         new = as_features(new_collected_w, "collected")
-        if new.shape[0] == 0:
-            return self.sq.copy()
-        return np.minimum(self.sq, self._new_sq(new))
+        out = self.sq.copy()
+        if new.shape[0]:
+            self._lower(out, new)
+        return out
 
     def peek(self, new_collected_w) -> np.ndarray:
         """The distances an :meth:`update` with these features would give (nothing changes)."""
@@ -172,8 +161,14 @@ class NearestTracker:
         """Add features to the collected set (the planners' call: nothing is returned)."""
         new = as_features(new_collected_w, "collected")
         if new.shape[0]:
-            np.minimum(self.sq, self._new_sq(new), out=self.sq)
+            self._lower(self.sq, new)
             self.n_collected += new.shape[0]
+
+    def _lower(self, sq, new) -> None:
+        if self.exact:
+            np.minimum(sq, farthest_first(self.candidates_w, new) ** 2, out=sq)
+        else:
+            kernels.collect(sq, self._cand_t, new)
 
     def update(self, new_collected_w) -> np.ndarray:
         """Add features to the collected set; returns the updated distances."""

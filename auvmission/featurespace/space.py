@@ -93,8 +93,9 @@ class FeatureSpace:
     mean_ (d,), cov_ (d, d) (the covariance whose inverse defines the distance: the sample
     covariance, regularised when it was singular), precision_ (d, d) = inverse of ``cov_``,
     whitener_ (d, d), pool_ (N, d) raw, pool_w_ (N, d) whitened, pool_xy_ (N, 2) cell centres or
-    None (array input), centres_ (K, d) raw, centres_w_ (K, d) whitened, kmeans_, gmm_,
-    pool_labels_ (N,), n_features_, feature_names_, n_fit_samples_, degenerate_bands_ (names of
+    None (array input), centres_ (K, d) raw, centres_w_ (K, d) whitened, kmeans_, gmm_
+    (the scikit-learn estimators, not pickled), mixture_ (the mixture's weights, means and
+    Cholesky factors of the precisions, which :meth:`labels_w` uses), pool_labels_ (N,), n_features_, feature_names_, n_fit_samples_, degenerate_bands_ (names of
     the bands that needed regularising; empty when none), n_clusters_ (components kept),
     n_outliers_ (pool cells set aside from the mixture's fit), dropped_clusters_ (one dict per
     refit: ``n_components`` fitted, ``n_cells`` and ``shares`` of the pool of the components that
@@ -298,6 +299,10 @@ class FeatureSpace:
                 "action": "; ".join(actions),
             })
         self.gmm_ = gmm
+        self.mixture_ = {"weights": np.asarray(gmm.weights_, dtype=np.float64),
+                         "means": np.asarray(gmm.means_, dtype=np.float64),
+                         "precisions_cholesky": np.asarray(gmm.precisions_cholesky_,
+                                                           dtype=np.float64)}
         self.pool_labels_ = labels
         self.n_outliers_ = int((~fit_on).sum())
         parts = []
@@ -346,7 +351,33 @@ class FeatureSpace:
         """Number of mixture components kept (the M_C denominator): ``n_clusters`` asked for,
         fewer when the pool holds fewer distinct rows or components smaller than
         ``min_cluster_fraction`` were dropped (see ``clusters_note_``)."""
-        return int(self.gmm_.n_components)
+        return int(len(self.mixture_["weights"]))
+
+    def labels_w(self, z_w) -> np.ndarray:
+        """Mixture cluster label of each whitened feature row (n, d): the most probable
+        component, computed from the fitted mixture's weights, means and Cholesky factors of the
+        precisions as scikit-learn's ``GaussianMixture.predict`` computes it (full covariances),
+        operation for operation, so the labels are its labels; scikit-learn is needed to fit the
+        mixture, not to use it (a space read from the site cache does not import it)."""
+        x = np.asarray(z_w, dtype=np.float64)
+        mix = self.mixture_
+        means, chol = mix["means"], mix["precisions_cholesky"]
+        k, d = means.shape
+        log_det = np.sum(np.log(chol.reshape(k, -1)[:, :: d + 1]), 1)
+        log_prob = np.empty((x.shape[0], k))
+        for j, (mu, pc) in enumerate(zip(means, chol)):
+            y = np.dot(x, pc) - np.dot(mu, pc)
+            log_prob[:, j] = np.sum(np.square(y), axis=1)
+        weighted = -0.5 * (d * np.log(2 * np.pi) + log_prob) + log_det + np.log(mix["weights"])
+        return weighted.argmax(axis=1)
+
+    def __getstate__(self):
+        """Pickled without the scikit-learn estimators (their arrays are kept), so that reading
+        a space back needs numpy only."""
+        state = dict(self.__dict__)
+        state.pop("gmm_", None)
+        state.pop("kmeans_", None)
+        return state
 
     def transform(self, z) -> np.ndarray:
         """Whitened features: ``mahalanobis(a, b, precision_) == norm(transform(a) - transform(b))``.
@@ -374,7 +405,7 @@ class FeatureSpace:
         idx = np.flatnonzero(ok)
         for s in range(0, idx.size, LABEL_CHUNK):
             sel = idx[s:s + LABEL_CHUNK]
-            out[sel] = self.gmm_.predict(self.transform(z[sel]))
+            out[sel] = self.labels_w(self.transform(z[sel]))
         return out[0] if one else out
 
     def cluster_raster(self, features) -> np.ndarray:
@@ -389,20 +420,23 @@ class FeatureSpace:
         flat = data.reshape(data.shape[0], -1)
         out = np.full(rows * cols, -1, dtype=np.int16)
         idx = np.flatnonzero(np.asarray(features.valid).ravel())
-        with _one_thread():
+        with _one_thread(fitting=False):
             for s in range(0, idx.size, LABEL_CHUNK):
                 sel = idx[s:s + LABEL_CHUNK]
                 z = flat[:, sel].T.astype(np.float64)
-                out[sel] = self.gmm_.predict(self.transform(z)).astype(np.int16)
+                out[sel] = self.labels_w(self.transform(z)).astype(np.int16)
         return out.reshape(rows, cols)
 
 
-def _one_thread():
-    # Load the libraries first: threadpoolctl only limits thread pools already loaded.
-    import scipy.linalg  # noqa: F401
-    import sklearn.cluster  # noqa: F401
-    import sklearn.mixture  # noqa: F401
+def _one_thread(fitting: bool = True):
+    # Load the libraries first: threadpoolctl only limits thread pools already loaded (numpy's
+    # BLAS is loaded already; scikit-learn's only where it fits).
     from threadpoolctl import threadpool_limits
+
+    if fitting:
+        import scipy.linalg  # noqa: F401
+        import sklearn.cluster  # noqa: F401
+        import sklearn.mixture  # noqa: F401
 
     return threadpool_limits(limits=1)
 

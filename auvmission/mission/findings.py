@@ -37,9 +37,15 @@ class Finding:
     end_along_track_m: float | None = None
     #: the vehicle's own number for that waypoint or item (MAVLink mission item, COLA2 step)
     item: int | None = None
+    #: the water level (m above the raster's vertical datum) the finding was replayed at, for
+    #: the rules the water level moves (the seafloor's clearance, the depths); None: any level
+    water_level_m: float | None = None
 
     def to_dict(self):
-        return {k: jsonable(v) for k, v in asdict(self).items()}
+        d = {k: jsonable(v) for k, v in asdict(self).items()}
+        if d.get("water_level_m") is None:
+            d.pop("water_level_m", None)
+        return d
 
 
 
@@ -53,7 +59,11 @@ class Report:
     profile: object = field(default=None, repr=False)  # validate.Profile, the replayed track
     #: what the track was checked against (``FieldGeometry.checked``: the operating area and
     #: the no-go zones, their files, SHA-256 and the track's clearance), or None: not recorded
-    field: dict | None = None  # (last: the name shadows dataclasses.field in this body)
+    field: dict | None = None  # (the name shadows dataclasses.field below it in this body)
+    #: the water level during the dive and ``(LOW, HIGH)`` of it (m above the raster's vertical
+    #: datum) the replay was made for; None: the datum, no tide given
+    water_level_m: float | None = None
+    tide_range_m: tuple | None = None
 
     @property
     def errors(self):
@@ -85,7 +95,17 @@ class Report:
             "totals": {k: jsonable(v) for k, v in self.totals.items()},
             "findings": [f.to_dict() for f in self.findings],
             **({} if self.field is None else {"field": jsonable(self.field)}),
+            **self._water_dict(),
         }
+
+    def _water_dict(self) -> dict:
+        """``water_level_m``, ``tide_range_m`` (HIGH - LOW) and the range's ends, where given."""
+        if self.water_level_m is None and self.tide_range_m is None:
+            return {}
+        w = 0.0 if self.water_level_m is None else float(self.water_level_m)
+        lo, hi = (w, w) if self.tide_range_m is None else map(float, self.tide_range_m)
+        return {"water_level_m": w, "tide_range_m": hi - lo, "tide_low_m": lo,
+                "tide_high_m": hi}
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=1)
@@ -114,6 +134,10 @@ class Report:
             "",
             f"distance {t['distance_m']:.0f} m, duration {t['duration_s'] / 60:.1f} min",
         ]
+        water = self._water_dict()
+        if water:
+            lines.append(water_words(water["water_level_m"], water["tide_low_m"],
+                                     water["tide_high_m"]))
         if "energy_used_pct" in t:
             lines.append(energy.describe(t))
         if "images" in t:
@@ -137,6 +161,24 @@ class Report:
         if field and self.field is not None:
             lines += field_lines(self.field)
         return "\n".join(lines)
+
+
+def level_words(level_m: float) -> str:
+    """``0.40 m above the datum`` / ``1.50 m below the datum``."""
+    v = float(level_m)
+    if abs(v) < 5e-3:
+        return "0.00 m above the datum"
+    return f"{abs(v):.2f} m {'above' if v > 0 else 'below'} the datum"
+
+
+def water_words(w, lo, hi) -> str:
+    """The report's line on the water level: ``water level 0.40 m above the datum (tide 1.50 m
+    below .. 2.00 m above the datum)``."""
+    text = f"water level {level_words(w)}"
+    if hi - lo > 5e-4:
+        text += f" (replayed from the lowest water, {level_words(lo)}, to the highest, " \
+                f"{level_words(hi)})"
+    return text
 
 
 def _file(source, sha256) -> str:

@@ -216,8 +216,14 @@ class Mission:
         return m.update_timing()
 
     @classmethod
-    def from_plan(cls, plan, vehicle, bathymetry, vertical_mode: str | None = None) -> "Mission":
-        """The mission that flies ``plan`` with ``vehicle`` over ``bathymetry`` (module notes)."""
+    def from_plan(cls, plan, vehicle, bathymetry, vertical_mode: str | None = None,
+                  water_level_m: float = 0.0) -> "Mission":
+        """The mission that flies ``plan`` with ``vehicle`` over ``bathymetry`` (module notes).
+
+        ``water_level_m``: the sea surface's height above the raster's vertical datum during the
+        dive (:func:`at_water_level`); the depths of depth legs are computed for it, so that the
+        planned altitude holds at that level."""
+        bathymetry = at_water_level(bathymetry, water_level_m)
         wp = np.asarray(plan.waypoints, dtype=float).reshape(-1, 2) if plan.waypoints is not None \
             else np.zeros((0, 2))
         if len(wp) == 0:
@@ -350,6 +356,59 @@ class Mission:
                 f"{int(isd.sum())} legs over water deeper than the rating plus the altitude are "
                 "flown in depth mode")
         return mission.update_timing()
+
+
+# ---------------------------------------------------------------------- water level
+#: The highest water level (m above the datum) and the widest tide taken: beyond them a number is
+#: a typo (the largest tides on Earth, in the Bay of Fundy, range about 16 m).
+MAX_WATER_LEVEL_M = 50.0
+
+
+def water_levels(water_level_m=0.0, tide_range_m=None) -> tuple:
+    """``(W, LOW, HIGH)``: the water level during the dive and the lowest and highest water
+    level of it (m above the raster's vertical datum; the range defaults to ``W`` alone). An
+    InputError (one line) for a number that is not finite or beyond +-:data:`MAX_WATER_LEVEL_M`,
+    a range with LOW > HIGH, or a water level outside LOW..HIGH."""
+    def number(v, what):
+        try:
+            v = float(v)
+        except (TypeError, ValueError):
+            raise InputError(f"{what} {v!r}: give a number of metres above the vertical "
+                             "datum (e.g. 0.4, or -1.2 below it)") from None
+        if not (math.isfinite(v) and abs(v) <= MAX_WATER_LEVEL_M):
+            raise InputError(f"{what} {v!r}: give a finite number of metres within "
+                             f"+-{MAX_WATER_LEVEL_M:g} m of the vertical datum")
+        return v
+
+    w = number(0.0 if water_level_m is None else water_level_m, "--water-level")
+    if tide_range_m is None:
+        return w, w, w
+    try:
+        lo, hi = tide_range_m
+    except (TypeError, ValueError):
+        raise InputError(f"--tide-range {tide_range_m!r}: give LOW,HIGH, two numbers of metres "
+                         "above the vertical datum") from None
+    lo, hi = number(lo, "--tide-range LOW"), number(hi, "--tide-range HIGH")
+    if lo > hi:
+        raise InputError(f"--tide-range {lo:g},{hi:g}: the lowest water {lo:g} m is above the "
+                         f"highest {hi:g} m; give LOW,HIGH with LOW <= HIGH")
+    if not lo - 1e-9 <= w <= hi + 1e-9:
+        raise InputError(f"--water-level {w:g} is outside --tide-range {lo:g},{hi:g}: the water "
+                         "level during the dive lies within its lowest and highest water")
+    return w, lo, hi
+
+
+def at_water_level(bathymetry, water_level_m: float = 0.0):
+    """``bathymetry`` with the water depths at water level ``water_level_m`` (m above its
+    vertical datum): a raster depth ``d`` below the datum is ``d + W`` below the sea surface.
+    The same object at 0; seafloor that dries at a low level becomes land (NaN)."""
+    w = float(water_level_m or 0.0)
+    if w == 0.0:
+        return bathymetry
+    import dataclasses
+
+    return dataclasses.replace(bathymetry, depth=bathymetry.depth + w,
+                               notes=list(getattr(bathymetry, "notes", [])))
 
 
 # ---------------------------------------------------------------------- helpers

@@ -174,11 +174,14 @@ class Constraints:
     vehicle : VehicleProfile or a profile name / path
     area_mask : bool array (rows, cols) on the bathymetry grid, optional; False cells are outside.
     sample_spacing_m : spacing of the samples along a leg, at most half a cell (the default).
+    tide_m : (LOW, HIGH) water levels (m above the raster's datum) the seafloor depth limits
+        hold over (the shallowest at LOW, the deepest at HIGH); None: at the datum.
     """
 
     def __init__(self, bathymetry, vehicle, area_mask=None, sample_spacing_m=None,
                  incline_margin: float | None = None, field=None, drift=None,
-                 zone_margin_m: float | None = None, along_default_m: float | None = None):
+                 zone_margin_m: float | None = None, along_default_m: float | None = None,
+                 tide_m=None):
         self.bathymetry = bathymetry
         self.vehicle = vehicle if isinstance(vehicle, VehicleProfile) else load_vehicle(vehicle)
         cell = float(bathymetry.cell_size)
@@ -209,8 +212,13 @@ class Constraints:
             area_mask = area_mask.astype(bool)
         self.area_mask = area_mask
         v = self.vehicle
-        self.min_seafloor_depth_m = v.survey_altitude_m + v.min_operating_depth_m
-        self.max_seafloor_depth_m = v.max_depth_m + v.survey_altitude_m
+        #: (LOW, HIGH) water levels (m above the raster's datum) the depth limits hold over: a
+        #: raster depth d is d + L below the surface, the shallowest checked at LOW, the deepest
+        #: at HIGH; None: the raster's depths are below the surface
+        self.tide_m = None if tide_m is None else (float(tide_m[0]), float(tide_m[1]))
+        low, high = self.tide_m or (0.0, 0.0)
+        self.min_seafloor_depth_m = v.survey_altitude_m + v.min_operating_depth_m - low
+        self.max_seafloor_depth_m = v.max_depth_m + v.survey_altitude_m - high
         self.min_turn_radius_m = v.min_turn_radius_m
         #: the sharpest corner whose turn arc passes within the waypoint tolerance
         self.max_turn_tolerance_rad = 2.0 * math.acos(
@@ -309,7 +317,7 @@ class Constraints:
         other = Constraints(self.bathymetry, self.vehicle, area_mask=self.area_mask,
                             sample_spacing_m=self.sample_spacing_m, incline_margin=margin,
                             field=self.field, drift=self.drift, zone_margin_m=self.zone_margin_m,
-                            along_default_m=self.along_default_m)
+                            along_default_m=self.along_default_m, tide_m=self.tide_m)
         other.corridor = self.corridor  # share the band filters
         other.masks.share_from(self.masks)
         other._zone_raster = self._zone_raster

@@ -82,22 +82,25 @@ class Router:
         """Directed legs between neighbouring nodes (and from/to the launch and recovery
         points, to the nodes within two grid steps) that pass the constraints."""
         n_grid = self._n_grid
-        key = {(int(i), int(j)): k for k, (i, j) in enumerate(self.ij)}
-        a, b = [], []
-        for k, (i, j) in enumerate(self.ij):
-            for di, dj in _STEPS:
-                m = key.get((int(i + di), int(j + dj)))
-                if m is not None:
-                    a.append(k)
-                    b.append(m)
+        a, b = [np.empty(0, dtype=np.int64)], [np.empty(0, dtype=np.int64)]
+        if n_grid:
+            # the node at each grid position (-1: none), with a margin of two steps
+            ij = self.ij + 2
+            grid = np.full(tuple(ij.max(axis=0) + 3), -1, dtype=np.int64)
+            grid[ij[:, 0], ij[:, 1]] = np.arange(n_grid)
+            nb = grid[ij[:, None, 0] + _STEPS[None, :, 0], ij[:, None, 1] + _STEPS[None, :, 1]]
+            k, s = np.nonzero(nb >= 0)  # node by node, each in the order of _STEPS
+            a.append(k)
+            b.append(nb[k, s])
         for p_id in range(n_grid, len(self.nodes)):
-            near = self.tree.query_ball_point(self.nodes[p_id], 2.3 * self.spacing)
-            for m in near:
-                if m < n_grid:
-                    a += [p_id, m]
-                    b += [m, p_id]
-        a = np.asarray(a, dtype=np.int64)
-        b = np.asarray(b, dtype=np.int64)
+            near = np.asarray(self.tree.query_ball_point(self.nodes[p_id], 2.3 * self.spacing),
+                              dtype=np.int64)
+            near = near[near < n_grid]
+            # each near node both ways, in the order the query gave them
+            a.append(np.column_stack([np.full(len(near), p_id), near]).ravel())
+            b.append(np.column_stack([near, np.full(len(near), p_id)]).ravel())
+        a = np.concatenate(a).astype(np.int64)
+        b = np.concatenate(b).astype(np.int64)
         if not len(a):
             return csr_matrix((len(self.nodes), len(self.nodes)))
         ok = self.cons.leg_codes(self.nodes[a], self.nodes[b]) == 0

@@ -49,8 +49,11 @@ from threadpoolctl import threadpool_limits
 
 from ..core.errors import InputError, PlanningError
 from ..core.bounds import MAX_ITERATIONS, MAX_RESTARTS, SEARCH_MEMORY_BYTES, fmt_bytes
-from ..limits import REASONS
+from ..limits import REASONS, reason_text
 from ..motion.legs import incoming_headings
+# what refuses every plan on a site lives with the precheck (and is imported from here too)
+from .feasibility import (BLOCKED_SITE_CELLS, blocked_site, distance_text,  # noqa: F401
+                          fmt_counts, grid_way_m, precheck, search_budget_m, step_m)
 
 PLANNERS: dict = {}
 
@@ -335,6 +338,85 @@ class Termination:
         )
 
 
+#: A search in which no leg has passed the vehicle's checks after this many iterations, or
+#: :data:`EARLY_STOP_SHARE` of its iteration limit when that is more, stops there: a failing
+#: search says why in a fraction of the time of a full one (:class:`_Watched`).
+EARLY_STOP_ITERATIONS = 500
+EARLY_STOP_SHARE = 0.1
+
+
+class _Watched(Termination):
+    """A run's termination (``stop``'s limits) that also ends a search in which no leg has
+    passed the checks after :func:`early_stop_after` iterations. What passed is seen through
+    the constraints' record of the legs that pass (:meth:`Constraints.recording`; an outer
+    record, a test's, is watched and left as it is), which is let go as soon as one has
+    passed. Planners that ask ``done(iterations)`` every iteration (the tree searches, the
+    templates) stop so; the others run as before. Used as a context manager around the run."""
+
+    def __init__(self, stop: Termination, constraints):
+        super().__init__(max_iterations=stop.max_iterations, time_limit_s=stop.time_limit_s,
+                         iteration_cap=stop.iteration_cap)
+        self.patience = early_stop_after(stop)
+        self.stopped_at = None
+        self._root = getattr(constraints, "_parent", constraints)
+        self._record = None
+        self._base = 0
+        self._owned = False
+        self._grown = False
+
+    def __enter__(self):
+        root = self._root
+        self._owned = getattr(root, "_passed", None) is None
+        if self._owned:
+            root._passed = []
+        self._record = root._passed
+        self._base = len(self._record)
+        return self
+
+    def __exit__(self, *exc):
+        self._release()
+        return False
+
+    def _release(self):
+        if self._owned and self._root._passed is self._record:
+            self._root._passed = None
+        self._owned = False
+
+    def done(self, iterations: int) -> bool:
+        if super().done(iterations):
+            return True
+        if self._grown:
+            return False
+        if self._record is not None and self._root._passed is not self._record:
+            self._record = None  # another run let the record go: nothing known, no early stop
+        if self._record is not None and len(self._record) > self._base:
+            self._grown = True
+            self._release()
+            return False
+        if self._record is not None and iterations >= self.patience:
+            self.stopped_at = int(iterations)
+            return True
+        return False
+
+    def note(self) -> str:
+        """`` (the search stopped after N of M iterations: ...)`` when it stopped early."""
+        if self.stopped_at is None:
+            return ""
+        of = f" of {self.max_iterations}" if self.max_iterations is not None else ""
+        return (f" (the search stopped after {self.stopped_at}{of} iterations: no leg had "
+                "passed the checks by then)")
+
+
+def early_stop_after(stop: Termination) -> int:
+    """Iterations after which a search in which nothing has passed the checks stops:
+    ``max(EARLY_STOP_ITERATIONS, EARLY_STOP_SHARE x iterations)`` (the former alone for a run
+    bounded by time)."""
+    n = EARLY_STOP_ITERATIONS
+    if stop.max_iterations is not None:
+        n = max(n, int(math.ceil(EARLY_STOP_SHARE * int(stop.max_iterations))))
+    return n
+
+
 @dataclass
 class PlanResult:
     path: np.ndarray  # (n, 2) projected waypoints, the start first
@@ -385,6 +467,17 @@ class Planner:
         ``problem`` (an upper estimate, computed before the run): what grows with the
         iterations (a tree's nodes) and what the parameters size (pools, rollouts). 0 for a
         planner whose memory does not grow with them (its batches are bounded by design)."""
+        return 0.0
+
+    def reach_from_launch_m(self, problem) -> float:
+        """How far from the launch every plan of this planner reaches with its first leg (m),
+        for :func:`~auvmission.planners.feasibility.precheck`, which refuses a launch whose
+        connected water reaches less far. The planners that grow whole expansions from the
+        launch (those that declare ``min_step_fraction``: only a path's last step may be
+        shorter, and the budget is never shorter than one expansion) reach one expansion step;
+        0 (nothing assumed) for the others. A planner may override it."""
+        if "min_step_fraction" in self.parameters:
+            return step_m(problem) * (1.0 - 1e-6)
         return 0.0
 
     def bounded(self, problem, stop: Termination) -> Termination:
@@ -438,22 +531,29 @@ class Planner:
 
     def plan(self, problem, stop: Termination, seed: int = 0) -> PlanResult:
         stop = self.bounded(problem, stop)
+        # what refuses every plan at once (kept on the problem: once per problem)
+        precheck(problem, self.reach_from_launch_m(problem))
         stop.start()
+        watched = _Watched(stop, problem.constraints).start()
         rng = np.random.default_rng(seed)
-        with problem.constraints.tally() as rejections, _single_thread_blas():
-            result = self._plan(problem, stop, rng)
+        with problem.constraints.tally() as rejections, _single_thread_blas(), watched:
+            result = self._plan(problem, watched, rng)
             if getattr(problem, "recover", None) is not None and len(result.path) >= 2:
                 finish_at_recovery(problem, result)
             fly_the_turn_arcs(problem, result)
         result.rejections = rejections
-        result.timing.setdefault("wall_s", stop.elapsed_s)
+        result.timing.setdefault("wall_s", watched.elapsed_s)
         path = np.asarray(result.path, dtype=float).reshape(-1, 2)
         # a path that goes nowhere (a start, or a start and a recovery point at the launch)
         # is no survey: the same answer as no path at all
         flown = float(np.hypot(*np.diff(path, axis=0).T).sum()) if len(path) >= 2 else 0.0
         if len(path) < 2 or flown < 1e-6:
-            why, fix = why_no_plan(problem, result.rejections)
-            raise PlanningError(f"{self.name}: found no feasible plan ({why}); {fix}")
+            start = path[0] if len(path) else getattr(problem, "start", None)
+            why, fix = why_no_plan(problem, result.rejections, start=start)
+            raise PlanningError(f"{self.name}: found no feasible plan: {why}; {fix}"
+                                f"{watched.note()}")
+        if watched.stopped_at is not None:
+            result.info["stopped_early_at"] = watched.stopped_at
         result.metrics = problem.evaluate(result.path)
         return result
 
@@ -467,6 +567,21 @@ MAX_BACK_OFF_LEGS = 8
 
 #: Times a finished path is cut before a turn arc the checks refuse and finished again.
 MAX_ARC_REPAIRS = 8
+
+
+def first_refused_arc(problem, path) -> int | None:
+    """The first leg of a finished ``path`` (n, 2) that the checks refuse once the turn arc at
+    its start is flown (the check :func:`fly_the_turn_arcs` makes), or None when every leg
+    passes."""
+    path = np.asarray(path, dtype=float).reshape(-1, 2)
+    if len(path) < 3:
+        return None
+    d = np.diff(path, axis=0)
+    along = np.concatenate([[0.0], np.cumsum(np.hypot(d[:, 0], d[:, 1]))[:-1]])
+    codes = problem.constraints.leg_codes(path[:-1], path[1:], incoming_headings(path),
+                                          along_m=along, arcs=True, record=False)
+    bad = np.flatnonzero(codes != 0)
+    return int(bad[0]) if bad.size else None
 
 
 def fly_the_turn_arcs(problem, result) -> None:
@@ -548,85 +663,104 @@ def _single_thread_blas():
     return threadpool_limits(limits=1, user_api="blas")
 
 
-def fmt_counts(counter) -> str:
-    """``"rise_too_steep 12, turn 3"``, most frequent first; "none" when empty (a message
-    must then say what refused the plan instead: :func:`why_no_plan`)."""
-    if not counter:
-        return "none"
-    return ", ".join(f"{k} {v}" for k, v in counter.most_common())
-
-
-#: The most cells :func:`blocked_site` checks (a random sample of a larger site).
-BLOCKED_SITE_CELLS = 200_000
-
-
-def blocked_site(problem, seed: int = 0) -> str | None:
-    """What refuses every plan on ``problem`` before any leg is tried, in words with the fix,
-    or None: no cell of the site is a safe place to be (the zones, with their clearance and the
-    position uncertainty, cover every flyable cell; or the vehicle's limits), or the recovery
-    point is cut off from the rest of the site. Looked at when a plan fails, to say so instead
-    of the rejection counts of the legs."""
-    cons, b = problem.constraints, problem.bathymetry
-    rows, cols = np.nonzero(b.valid)
-    n = len(rows)
-    if n > BLOCKED_SITE_CELLS:
-        pick = np.random.default_rng(seed).choice(n, BLOCKED_SITE_CELLS, replace=False)
-        rows, cols = rows[pick], cols[pick]
-    if len(rows):
-        x, y = b.rc_to_xy(rows, cols)
-        codes, _ = cons._state_codes(x, y, cons.radius(0.0))
-        if not (codes == 0).any():
-            why = Counter(REASONS[int(c) - 1] for c in codes.ravel())
-            checked = f"{len(rows)} {'sampled ' if n > len(rows) else ''}cells"
-            if why.most_common(1)[0][0] == "inside_no_go_zone":
-                return (f"the no-go zones and the operating area's edge, with the clearance kept "
-                        f"from them (their buffer, then {cons.zone_margin_m:g} m and the "
-                        "position uncertainty), "
-                        f"cover every flyable cell of the site (none of {checked} is clear: "
-                        f"{fmt_counts(why)}); shrink or drop a zone (--avoid), lower "
-                        "--avoid-buffer or give a larger --area")
-            return (f"no cell of the site is a safe place for the vehicle (none of {checked} "
-                    f"passes: {fmt_counts(why)}); check the vehicle profile, --values and the "
-                    "area")
-    router = getattr(problem, "router", None)
-    if getattr(problem, "recover", None) is not None and router is not None \
-            and getattr(router, "dist_to", None) is not None and len(router.nodes):
-        reach = int(np.count_nonzero(np.isfinite(router.dist_to)))
-        if reach <= max(3, 0.02 * len(router.nodes)):
-            return (f"the recovery point is cut off: a checked way to it is known from only "
-                    f"{reach} of the site's {len(router.nodes)} flyable grid points (the "
-                    "vehicle's limits, the zones or the area close it in); move --recover, "
-                    "or the zones")
-    return None
-
-
-def why_no_plan(problem, rejections) -> tuple[str, str]:
+def why_no_plan(problem, rejections, start=None) -> tuple[str, str]:
     """``(what refused the plan, what to try)`` for a search that found none: the site
-    itself (:func:`blocked_site`), else the legs' rejection counts (never "rejections: none":
-    a search that counted none refused every candidate before checking a leg)."""
+    itself (:func:`blocked_site`), else the constraint that refused most legs, in words with
+    its numbers and the rejection counts, and the change that would let it pass (never
+    "rejections: none": a search that counted none refused every candidate before checking a
+    leg). ``start``: where the search started (default the problem's launch)."""
     blocked = blocked_site(problem)
     if blocked is not None:
         why, _, fix = blocked.partition("; ")
         return why, fix
     recover = getattr(problem, "recover", None) is not None
+    budget = float(problem.budget_m)
     if not rejections:
         room = " and back to the recovery point" if recover else ""
         return (f"no candidate reached the leg checks: each was refused before, the "
-                f"{float(problem.budget_m):g} m budget leaving it no room for the transits from "
+                f"{budget:g} m budget leaving it no room for the transits from "
                 f"the start{room}", "try a longer --budget, another start"
                 + (" or a recovery point nearer the survey" if recover else ""))
-    top = rejections.most_common(1)[0][0]
-    if top == "outside_operating_area":
+    top, n = rejections.most_common(1)[0]
+    total = sum(rejections.values())
+    lead = (f"most legs the checks refused ({n} of {total})" if 2 * n > total
+            else f"the most of the legs the checks refused ({n} of {total})")
+    counts = f"rejections: {fmt_counts(rejections)}"
+    what, fix = _rule_words(problem, top, start)
+    return f"{lead} {what} ({counts})", fix
+
+
+def _rule_words(problem, rule: str, start=None) -> tuple[str, str]:
+    """What the legs refused under ``rule`` did, with the numbers, and what to change."""
+    v, cons = problem.vehicle, problem.constraints
+    budget = float(problem.budget_m)
+    recover = getattr(problem, "recover", None)
+    if start is None:
+        start = getattr(problem, "start", None)
+    if rule == "recovery_position" and recover is not None:
+        goal = np.asarray(recover, dtype=float).reshape(2)
+        if start is None:
+            return ("left no way back to the recovery point within the "
+                    f"{budget:g} m budget"), "raise --budget or move --recover nearer"
+        start = np.asarray(start, dtype=float).reshape(2)
+        line = float(np.hypot(*(goal - start)))
+        way = grid_way_m(problem, start)
+        way = max(way, line) if math.isfinite(way) else line
+        need = search_budget_m(problem, way)
+        return (f"left no way back to the recovery point {distance_text(line)} away within the "
+                f"{budget:g} m budget (about {way:.0f} m by the checked way, and the search "
+                "keeps a tenth of it in hand for the turns)",
+                f"raise --budget to at least ~{need} m or move --recover nearer")
+    if rule == "outside_operating_area":
         # most paths leave the raster: a longer budget cannot help
-        fix = "a shorter budget (most paths leave the raster) or another start"
-    elif top == "recovery_position" and recover:
-        fix = ("a longer budget or a recovery point nearer the start (most legs leave no way "
-               "back to it)")
-    elif top == "inside_no_go_zone":
-        fix = "another start, smaller zones or a lower --avoid-buffer (most legs near a zone)"
-    else:
-        fix = "another start, a longer budget or a vehicle with looser limits"
-    return f"rejections: {fmt_counts(rejections)}", "try " + fix
+        return ("left the survey area or the raster",
+                "try a shorter budget (most paths leave the raster) or another start, or give "
+                "a larger --area")
+    if rule == "inside_no_go_zone":
+        zones = [z.name for z in getattr(cons.field, "zones", ()) or ()][:3]
+        named = (" (" + ", ".join(repr(z) for z in zones) + ")") if zones else ""
+        return (f"came within {cons.zone_margin_m:g} m and the position uncertainty of a no-go "
+                f"zone's buffer{named}",
+                "try another start, smaller zones or a lower --avoid-buffer (most legs near a "
+                "zone)")
+    if rule == "seafloor_unknown":
+        return ("ran over land or nodata",
+                "try a launch farther from the shore or the raster's holes, or a shorter "
+                "--expansion")
+    if rule == "shallower_than_operating":
+        need = float(v.survey_altitude_m) + float(v.min_operating_depth_m)
+        return (f"crossed seafloor shallower than the {need:g} m the vehicle needs (survey "
+                f"altitude {float(v.survey_altitude_m):g} m plus minimum operating depth "
+                f"{float(v.min_operating_depth_m):g} m)",
+                "try a launch in deeper water, a shorter --expansion or a vehicle profile that "
+                "flies shallower")
+    if rule == "depth_beyond_rating":
+        return (f"crossed seafloor deeper than the {float(cons.max_seafloor_depth_m):g} m the "
+                f"vehicle's {float(v.max_depth_m):g} m rating allows at its survey altitude",
+                "try a launch in shallower water or a vehicle rated deeper")
+    if rule in ("rise_too_steep", "descent_too_steep"):
+        up = rule == "rise_too_steep"
+        pct = float(v.max_rise_pct if up else v.max_descent_pct)
+        held = 100.0 * float(cons.max_rise if up else cons.max_descent)
+        return (f"{'climbed' if up else 'dived'} more steeply than the vehicle's {pct:g} % "
+                f"(plans hold {held:.3g} %)",
+                "try a launch in gentler terrain, a shorter --expansion or a vehicle with "
+                "looser incline limits")
+    if rule == "turn":
+        return ("needed sharper turns than the vehicle flies within its "
+                f"{float(v.waypoint_tolerance_m):g} m waypoint tolerance",
+                "try a longer --expansion or a vehicle that turns tighter")
+    if rule == "leg_too_long":
+        return (f"were longer than the vehicle's {float(cons.max_leg_length_m):g} m longest leg",
+                "try a shorter --expansion")
+    if rule == "unsafe_within_drift":
+        far = float(cons.radius(budget))
+        return (f"came within the navigation-drift radius (up to {far:.3g} m at the budget's "
+                "end) of unsafe seafloor, a zone or the area's edge",
+                "try a shorter --budget (the drift grows with the distance flown), another "
+                "start or a vehicle with less drift")
+    return (f"were refused as {reason_text(rule)}",
+            "try another start, a longer budget or a vehicle with looser limits")
 
 
 def _objective(result) -> float:
@@ -639,7 +773,13 @@ def _objective(result) -> float:
 def plan_multistart(planner: Planner, problem, stop: Termination, seed: int = 0,
                     restarts: int = 3, progress=None) -> PlanResult:
     """Run ``restarts`` independent plans (seeds derived from ``seed``) and keep the best by M_K
-    (lower is better), as the paper does with three starts."""
+    (lower is better), as the paper does with three starts.
+
+    What refuses every plan at once is said before the first start
+    (:func:`~auvmission.planners.feasibility.precheck`). When the first start finds no plan
+    (a PlanningError) the others are not run, as they face the same site, and the error says
+    so; a later start that finds none leaves the best of those that did
+    (``info["failed_restarts"]``)."""
     if restarts < 1:
         raise InputError("--restarts must be at least 1")
     if restarts > MAX_RESTARTS:
@@ -647,15 +787,32 @@ def plan_multistart(planner: Planner, problem, stop: Termination, seed: int = 0,
                          "after another; the paper keeps the best of 3)")
     # every start's limits are checked before the first one runs (and its seeds are drawn)
     planner.bounded(problem, stop.split(restarts))
+    precheck(problem, planner.reach_from_launch_m(problem))
     seeds = np.random.SeedSequence(seed).spawn(restarts)
     best = None
     total = Counter()
     all_mk = []
     sub = stop.split(restarts)
     t0 = time.perf_counter()
+    failed = 0
     for i, ss in enumerate(seeds):
         s = int(ss.generate_state(1)[0])
-        res = planner.plan(problem, Termination(sub.max_iterations, sub.time_limit_s), seed=s)
+        try:
+            res = planner.plan(problem, Termination(sub.max_iterations, sub.time_limit_s),
+                               seed=s)
+        except PlanningError as exc:
+            if best is None:
+                if restarts > 1:
+                    left = restarts - 1
+                    raise type(exc)(f"{exc} (the other {left} restart"
+                                    f"{'s were' if left > 1 else ' was'} not run: "
+                                    f"{'they face' if left > 1 else 'it faces'} the same "
+                                    "site)") from None
+                raise
+            failed += 1
+            if progress is not None:
+                progress(i + 1, restarts)
+            continue
         total.update(res.rejections)
         all_mk.append(res.metrics.get("m_k"))
         if best is None or _objective(res) < _objective(best):
@@ -664,6 +821,8 @@ def plan_multistart(planner: Planner, problem, stop: Termination, seed: int = 0,
             progress(i + 1, restarts)
     best.rejections = total
     best.info["restarts"] = restarts
+    if failed:
+        best.info["failed_restarts"] = failed
     best.info["restart_m_k"] = all_mk
     best.timing["wall_s"] = time.perf_counter() - t0
     return best

@@ -55,6 +55,11 @@ The method of the paper's "Cluster-TSP" section:
    ``result.info["nodes_xy"]`` lists the regions' nodes first
    (``result.info["n_region_nodes"]``), then the added ones.
 
+Steps 1 to 3 pass over every cell of the raster; what they derive from the problem alone (the
+space's labels, the state-valid cells, each cluster's regions) is computed by the first plan on a
+problem and kept with it, so the restarts of a multistart and later plans reuse it (a mixture of
+another size, ``n_clusters``, is fitted and labelled again every time).
+
 The cluster of the start cell counts as visited. ``result.info["clusters_visited"]`` lists the
 clusters whose cells the returned path passes over (sampled along the legs at the problem's
 sample spacing, as M_C counts them), and ``result.info["unreached_clusters"]`` the others, with the
@@ -98,6 +103,9 @@ DETOUR_FRACTIONS = (0.25, -0.25, 0.5, -0.5)
 #: 10 clusters x 8 nodes is 80).
 MAX_NODES = 500
 _LABEL_CHUNK = 200_000
+#: Cell centres checked against the state constraints at once (a few MB of temporaries: one
+#: check over every cell of a large raster spends most of its time allocating them).
+_STATE_CHUNK = 65_536
 
 
 @register
@@ -107,6 +115,12 @@ class ClusterTSPPlanner(Planner):
     name = "tsp"
     # judged on cluster coverage (M_C), its goal, not on the reward
     checks = Checks(iterations=50, field_iterations=40, beats_transects_on="m_c")
+    #: Solutions the routing search accepts per start by default (one iteration is one
+    #: solution). Measured: in every solve recorded (Duxbury and a 2 m site of 1700 x 1500
+    #: cells, seeds 1-3) the best route was among the first 7 solutions, and a limit of 200 gave
+    #: the same waypoints as 10 000 in all six cases, in 0.8 s instead of 3.7-8.9 s per plan on
+    #: Duxbury and 1.2-3.6 s instead of 20-101 s on the 2 m site; 500 keeps a margin.
+    default_iterations = 500
     parameters = {
         "n_clusters": Param(None, "mixture clusters; default the feature space's own (10 by "
                                   "default)", int, low=2, high=100, optional=True),
@@ -152,19 +166,15 @@ class _TSPRun:
         self.problem, self.stop, self.rng = problem, stop, rng
         self.cons = cons = problem.constraints
         bathy = problem.bathymetry
-        self.labels, self.n_clusters = _labels(p, problem, rng)
+        cache = _cache(problem)
+        self.labels, self.n_clusters, self.regions = _labels(p, problem, rng, cache)
         valid = self.labels >= 0
         min_cells = p["min_region_cells"]
         if min_cells is None:
-            min_cells = max(20, int(math.ceil(0.001 * int(valid.sum()))))
+            min_cells = max(20, int(math.ceil(0.001 * int(np.count_nonzero(valid)))))
         self.min_cells = min_cells
         # State-valid cell centres (one vectorised check over the labelled cells).
-        self.state_ok = np.zeros(self.labels.shape, dtype=bool)
-        rr, cc = np.nonzero(valid)
-        if rr.size:
-            x, y = bathy.rc_to_xy(rr, cc)
-            ok = cons.state_valid(np.column_stack([x, y]))
-            self.state_ok[rr[ok], cc[ok]] = True
+        self.state_ok = _state_ok(problem, valid, cache)
         if problem.start is not None:
             start = np.asarray(problem.start, dtype=float).reshape(2)
         else:
@@ -174,7 +184,7 @@ class _TSPRun:
         start_rc = np.array([float(sr[0]), float(sc[0])])
         self.start_cluster = int(self.labels[sr[0], sc[0]]) if sr[0] >= 0 else -1
         self.nodes_xy, self.nodes_cl, self.reasons, self.regions_info = _nodes(
-            p, problem, self.labels, self.n_clusters, self.state_ok, min_cells, start_rc,
+            p, problem, self.regions, self.state_ok, self.n_clusters, min_cells, start_rc,
             self.start_cluster, rng)
         self.piece_m = min(float(problem.expansion_m), float(cons.max_leg_length_m))
         # with a recovery point the route ends there: node 1, in no cluster
@@ -298,8 +308,8 @@ class _TSPRun:
         pts = self.pts
         r_xy = pts[np.asarray(kept["route"], dtype=int)]
         anchors = np.vstack([r_xy, (r_xy[:-1] + r_xy[1:]) / 2]) if len(r_xy) > 1 else r_xy
-        new_xy, new_cl = _cells_near(self.problem, self.labels, self.state_ok, missing, anchors,
-                                     pts)
+        new_xy, new_cl = _cells_near(self.problem, self.regions, self.state_ok, missing,
+                                     anchors, pts)
         if not len(new_xy):
             return False
         n_old = len(pts)
@@ -392,12 +402,61 @@ class _TSPRun:
 
 
 # ---------------------------------------------------------------------- clusters and nodes
-def _labels(params, problem, rng):
-    """Mixture label of every valid cell (-1 elsewhere) and the number of clusters."""
+class _Cache:
+    """What the plans on one problem derive from its cells alone: the cluster labels, the
+    state-valid cell centres and the clusters' regions (each a pass over every cell of the
+    raster), computed by the first plan and shared by the restarts of a multistart and any later
+    plan on the problem. Each entry keeps what it was computed from and is computed again when
+    that is no longer the problem's. Pickled empty: a problem sent to a worker travels light."""
+
+    def __init__(self):
+        self.entries = {}
+
+    def __reduce__(self):
+        return (_Cache, ())
+
+    def get(self, name, key, build):
+        got = self.entries.get(name)
+        if got is not None and len(got[0]) == len(key) and all(
+                a is b or (type(a) in (int, float) and a == b) for a, b in zip(got[0], key)):
+            return got[1]
+        value = build()
+        self.entries[name] = (key, value)
+        return value
+
+
+def _cache(problem):
+    """The problem's :class:`_Cache` (a fresh one, kept nowhere, for a problem without a
+    ``__dict__``)."""
+    d = getattr(problem, "__dict__", None)
+    if d is None:
+        return _Cache()
+    got = d.get("_tsp_cache")
+    if not isinstance(got, _Cache):
+        got = d["_tsp_cache"] = _Cache()
+    return got
+
+
+def _frozen(a):
+    a.flags.writeable = False  # shared by the plans on the problem: never written
+    return a
+
+
+def _labels(params, problem, rng, cache=None):
+    """Mixture label of every valid cell (-1 elsewhere), the number of clusters and the
+    clusters' regions (:func:`_cluster_regions`). The space's own labels are kept in ``cache``;
+    a mixture of another size (fitted with a seed drawn from ``rng``) is fitted every time."""
     space = problem.space
     k = params["n_clusters"]
     if k is None or k == space.n_clusters_:
-        return np.asarray(space.cluster_raster(problem.features)), int(space.n_clusters_)
+        def build():
+            labels = _frozen(np.asarray(space.cluster_raster(problem.features)))
+            n = int(space.n_clusters_)
+            return labels, n, _cluster_regions(labels, n)
+
+        cache = cache if cache is not None else _Cache()
+        return cache.get("labels", (problem.features, space, getattr(space, "gmm_", None),
+                                    int(space.n_clusters_)), build)
     from sklearn.mixture import GaussianMixture
 
     gmm = GaussianMixture(n_components=int(k), covariance_type="full", reg_covar=1e-6,
@@ -411,50 +470,113 @@ def _labels(params, problem, rng):
     for s in range(0, idx.size, _LABEL_CHUNK):
         sel = idx[s:s + _LABEL_CHUNK]
         out[sel] = gmm.predict(space.transform(flat[:, sel].T.astype(np.float64)))
-    return out.reshape(data.shape[1:]), int(k)
+    labels = _frozen(out.reshape(data.shape[1:]))
+    return labels, int(k), _cluster_regions(labels, int(k))
 
-def _nodes(p, problem, labels, n_clusters, state_ok, min_cells, start_rc, start_cluster, rng):
+
+def _state_ok(problem, valid, cache=None):
+    """(rows, cols) bool: the ``valid`` cells whose centres are state-valid (the constraints'
+    ``state_valid``, checked in chunks of :data:`_STATE_CHUNK` centres), kept in ``cache``."""
+    cons = problem.constraints
+
+    def build():
+        bathy = problem.bathymetry
+        out = np.zeros(valid.shape, dtype=bool)
+        flat = out.ravel()
+        idx = np.flatnonzero(valid)
+        for s in range(0, idx.size, _STATE_CHUNK):
+            sel = idx[s:s + _STATE_CHUNK]
+            x, y = bathy.rc_to_xy(*np.divmod(sel, valid.shape[1]))
+            flat[sel] = cons.state_valid(np.column_stack([x, y]))
+        return _frozen(valid.copy()), _frozen(out)
+
+    cache = cache if cache is not None else _Cache()
+    key = (problem.bathymetry, cons, float(cons.radius(None)))
+    got = cache.get("state_ok", key, build)
+    if not np.array_equal(got[0], valid):  # labelled elsewhere than before
+        cache.entries.pop("state_ok", None)
+        got = cache.get("state_ok", key, build)
+    return got[1]
+
+
+class _Regions:
+    """The spatial regions (8-connected) of one cluster's cells: ``n`` regions, their ``sizes``
+    and centroids ``cent`` (row, col), and ``cells``, the flat indices of the cluster's cells
+    grouped by region (region ``i`` is ``cells[offsets[i]:offsets[i + 1]]``, in row-major
+    order within it)."""
+
+    def __init__(self, n, sizes, cent, cells, offsets):
+        self.n, self.sizes, self.cent = n, sizes, cent
+        self.cells, self.offsets = cells, offsets
+
+    def region(self, i):
+        return self.cells[self.offsets[i]:self.offsets[i + 1]]
+
+
+def _cluster_regions(labels, n_clusters):
+    """The regions of each cluster: ``{"shape": (rows, cols), k: _Regions, or None for a
+    cluster without cells}``."""
+    structure = np.ones((3, 3), dtype=bool)
+    small = labels.size < 2**31
+    out = {"shape": labels.shape}
+    cols = labels.shape[1]
+    for k in range(n_clusters):
+        mask = labels == k
+        cells = np.flatnonzero(mask)
+        if cells.size == 0:
+            out[k] = None
+            continue
+        lab, n = ndimage.label(mask, structure=structure)
+        lid = lab.ravel()[cells]
+        del lab
+        sizes = np.bincount(lid, minlength=n + 1)[1:]
+        r, c = np.divmod(cells, cols)
+        # summed in row-major order, as over the cells of the labelled raster
+        cent = np.column_stack([np.bincount(lid, weights=r, minlength=n + 1)[1:],
+                                np.bincount(lid, weights=c, minlength=n + 1)[1:]])
+        cent /= np.maximum(sizes, 1)[:, None]
+        order = np.argsort(lid, kind="stable")
+        grouped = cells[order].astype(np.int32) if small else cells[order]
+        offsets = np.concatenate([[0], np.cumsum(sizes)])
+        out[k] = _Regions(int(n), _frozen(sizes), _frozen(cent), _frozen(grouped),
+                          _frozen(offsets))
+    return out
+
+
+def _nodes(p, problem, regions, state_ok, n_clusters, min_cells, start_rc, start_cluster, rng):
     """The candidate nodes of every cluster's regions (steps 2 and 3 of the module notes)."""
     per_region = int(p["points_per_region"])
     n_regions_max = max(1, int(math.ceil(p["max_nodes_per_cluster"] / per_region)))
-    structure = np.ones((3, 3), dtype=bool)
+    ok_flat = state_ok.ravel()
+    cols = regions["shape"][1]
     xy_all, cl_all, reasons, info = [], [], {}, {}
     for k in range(n_clusters):
-        mask = labels == k
-        if not mask.any():
+        reg = regions[k]
+        if reg is None:
             reasons[k] = "no_region"
             info[k] = {"cells": 0, "regions": 0, "kept": 0, "nodes": 0}
             continue
-        lab, n = ndimage.label(mask, structure=structure)
-        sizes = np.bincount(lab.ravel(), minlength=n + 1)[1:]
-        n_ok = np.bincount(lab[state_ok & mask], minlength=n + 1)[1:]
+        n, sizes, cent = reg.n, reg.sizes, reg.cent
+        n_ok = np.add.reduceat(ok_flat[reg.cells].astype(np.int64), reg.offsets[:-1])
         keep = (sizes >= min_cells) & (n_ok > 0)
         if not keep.any():
             if n_ok.max() == 0:
                 reasons[k] = "no_valid_point"
-                info[k] = {"cells": int(mask.sum()), "regions": int(n), "kept": 0, "nodes": 0}
+                info[k] = {"cells": int(reg.cells.size), "regions": int(n), "kept": 0,
+                           "nodes": 0}
                 continue
             keep = np.zeros(n, dtype=bool)
             keep[np.argmax(np.where(n_ok > 0, sizes, -1))] = True  # largest usable region
-        info[k] = {"cells": int(mask.sum()), "regions": int(n), "kept": int(keep.sum())}
+        info[k] = {"cells": int(reg.cells.size), "regions": int(n), "kept": int(keep.sum())}
         if k == start_cluster:
             info[k]["nodes"] = 0  # visited at the start
             continue
-        r_idx, c_idx = np.nonzero(lab)
-        lid = lab[r_idx, c_idx]
-        cent = np.column_stack([np.bincount(lid, weights=r_idx, minlength=n + 1)[1:],
-                                np.bincount(lid, weights=c_idx, minlength=n + 1)[1:]])
-        cent /= np.maximum(sizes, 1)[:, None]
         ids = np.flatnonzero(keep)
         chosen = _select_regions(ids, sizes, cent, start_rc, n_regions_max)
-        slices = ndimage.find_objects(lab)
         count = 0
         for rid in chosen:
-            sl = slices[rid]
-            sub = (lab[sl] == rid + 1) & state_ok[sl]
-            rs, cs = np.nonzero(sub)
-            rs = rs + sl[0].start
-            cs = cs + sl[1].start
+            cells = reg.region(rid)
+            rs, cs = np.divmod(cells[ok_flat[cells]].astype(np.int64), cols)
             d2 = (rs - cent[rid, 0]) ** 2 + (cs - cent[rid, 1]) ** 2
             pick = [int(np.argmin(d2))]
             if per_region > 1 and rs.size > 1:
@@ -474,18 +596,23 @@ def _nodes(p, problem, labels, n_clusters, state_ok, min_cells, start_rc, start_
 
 
 # ---------------------------------------------------------------------- helpers
-def _cells_near(problem, labels, state_ok, clusters, anchors, existing):
+def _cells_near(problem, regions, state_ok, clusters, anchors, existing):
     """For each cluster in ``clusters``, its state-valid cells nearest each anchor point (one per
     anchor, duplicates and cells already in ``existing`` left out).
 
     Returns (xy (m, 2), cluster (m,))."""
     bathy = problem.bathymetry
+    ok_flat = state_ok.ravel()
+    cols = regions["shape"][1]
     xy, cl = [], []
     for k in clusters:
-        rr, cc = np.nonzero(state_ok & (labels == k))
-        if rr.size == 0:
+        reg = regions[k]
+        if reg is None:
             continue
-        x, y = bathy.rc_to_xy(rr, cc)
+        flat = np.sort(reg.cells[ok_flat[reg.cells]]).astype(np.int64)  # row-major
+        if flat.size == 0:
+            continue
+        x, y = bathy.rc_to_xy(*np.divmod(flat, cols))
         cells = np.column_stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float)])
         idx = np.unique([int(np.argmin(np.hypot(*(cells - a).T))) for a in anchors])
         cand = cells[idx]
@@ -635,15 +762,6 @@ def _solve(length_m, nodes_cl, banned, budget_dm, time_limit_s, solution_limit, 
     for b in banned:  # a banned node may still be skipped without a penalty
         routing.AddDisjunction([index(b)], 0, 1)
 
-    n_sol = [0]
-    objs = []
-
-    def on_solution():
-        n_sol[0] += 1
-        if not objs or routing.CostVar().Value() < objs[-1]:
-            objs.append(int(routing.CostVar().Value()))
-
-    routing.AddAtSolutionCallback(on_solution)
     params = pywrapcp.DefaultRoutingSearchParameters()
     params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
     params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
@@ -653,6 +771,10 @@ def _solve(length_m, nodes_cl, banned, budget_dm, time_limit_s, solution_limit, 
     params.log_search = False
     solution = routing.SolveWithParameters(params)
     status = int(routing.status())
+    # the solutions the search accepted (as a solution callback counts them) and the objective
+    # of the best, the one returned (no callback into Python on every solution)
+    n_sol = int(routing.solver().Solutions())
+    objs = [int(solution.ObjectiveValue())] if solution is not None else []
     route = [0]
     if solution is not None:
         index = solution.Value(routing.NextVar(routing.Start(0)))
@@ -661,7 +783,7 @@ def _solve(length_m, nodes_cl, banned, budget_dm, time_limit_s, solution_limit, 
             index = solution.Value(routing.NextVar(index))
         if end_node is not None:
             route.append(int(end_node))
-    return route, n_sol[0], objs, status
+    return route, n_sol, objs, status
 
 
 def _route_path(cons, pts, route, via, piece_m):

@@ -118,12 +118,10 @@ class _Completion:
         if len(self.z0) == 0 or len(self.pool) == 0:
             return np.asarray(self.path), np.full(len(self.centres), np.inf)
         self.centre_d = np.minimum(self.floor, centre_distances(self.z0, self.centres))
-        self.reward = AimPool(self.pool.xy, self.pool.z)  # farthest-first against this path
-        prior_sq = getattr(self.pool, "prior_sq", None)
-        if prior_sq is not None:  # and against the features collected before
-            self.reward.tracker.set_sq(prior_sq.copy())
-        for s in range(0, len(self.z0), 256):
-            self.reward.collect(self.z0[s:s + 256])
+        # the pool's farthest-first rewards against this path, computed only when a leg needs
+        # them (no location lowers M_K): the features are kept until then
+        self._reward = None
+        self._uncounted = [self.z0]
         while self.budget - self.cost >= self.min_step - _EPS:
             if not self._one_leg():
                 break
@@ -148,12 +146,26 @@ class _Completion:
         j = self._pick(order, ends, tried, ok, cand, step)
         lz = leg_z[int(np.flatnonzero(cand == j)[0])]
         if len(lz):
-            self.reward.collect(lz)
+            self._uncounted.append(lz)
             np.minimum(self.centre_d, centre_distances(lz, self.centres), out=self.centre_d)
         p1 = ends[j]
         self.cost += float(math.hypot(*(p1 - p0)))
         self.path.append(p1)
         return True
+
+    def reward(self) -> AimPool:
+        """The pool with its farthest-first rewards against the path so far (and against the
+        features collected before)."""
+        if self._reward is None:
+            self._reward = AimPool(self.pool.xy, self.pool.z)
+            prior_sq = getattr(self.pool, "prior_sq", None)
+            if prior_sq is not None:
+                self._reward.tracker.set_sq(prior_sq.copy())
+        for z in self._uncounted:
+            for s in range(0, len(z), 256):
+                self._reward.collect(z[s:s + 256])
+        self._uncounted = []
+        return self._reward
 
     def _target(self, p0, left, step):
         """The wanted heading from ``p0``, the pool's gains and gains per metre, and whether any
@@ -168,7 +180,7 @@ class _Completion:
         t = int(np.argmax(rate))
         scoring = rate[t] > _EPS
         if not scoring:
-            t = int(np.argmax(np.where(reach, self.reward.d2, -1.0)))
+            t = int(np.argmax(np.where(reach, self.reward().d2, -1.0)))
         want = math.atan2(pool.xy[t, 0] - p0[0], pool.xy[t, 1] - p0[1])
         return want, gain, rate, scoring
 

@@ -13,6 +13,7 @@ import numpy as np
 from .. import __version__
 from ..terrain.bathymetry import Bathymetry
 from ..core.errors import InputError
+from ..mission.model import water_levels
 from ..motion.field import FieldGeometry
 from ..core.geo import crs_to_string, from_lonlat, parse_crs, to_lonlat, utm_crs_for_lonlat
 from ..core.io import atomic_write, jsonable, sha256_file
@@ -53,6 +54,10 @@ class SurveyPlan:
     recover_radius_m: float | None = None
     #: the operating area and no-go zones (``FieldGeometry.to_record``), or None
     field_record: dict | None = None
+    #: the water level (m above the raster's vertical datum) the depth legs are planned for,
+    #: and the lowest and highest water [LOW, HIGH] planned over (None: the level alone)
+    water_level_m: float = 0.0
+    tide_range_m: list | None = None
 
     def __post_init__(self):
         wp = np.asarray(self.waypoints, dtype=float)
@@ -140,6 +145,9 @@ class SurveyPlan:
             "recover": self._point_record(self.recover),
             "recover_radius_m": self.recover_radius_m,
             "field": self.field_record,
+            "water_level_m": float(self.water_level_m or 0.0),
+            "tide_range_m": None if self.tide_range_m is None
+            else [float(v) for v in self.tide_range_m],
         }
         return {
             "type": "FeatureCollection",
@@ -218,6 +226,7 @@ class SurveyPlan:
             else None,
             launch=point(props.get("launch")), recover=point(props.get("recover")),
             recover_radius_m=props.get("recover_radius_m"), field_record=props.get("field"),
+            **_levels(props),
         )
 
     @classmethod
@@ -319,3 +328,18 @@ def _find_recorded(plan: SurveyPlan, plan_path) -> Path:
         f"{plan_path}: the bathymetry it was made on is not at {candidates[-1]}"
         + (f" nor at {candidates[0]}" if len(candidates) > 1 else "")
         + "; give the raster with --bathy BATHY.tif")
+
+
+def _levels(props) -> dict:
+    """The water levels a plan file records (``water_level_m``, ``tide_range_m``), checked: an
+    InputError, one line, for values that are not a number and a pair of numbers."""
+    w = props.get("water_level_m")
+    rng = props.get("tide_range_m")
+    if rng is not None and (not isinstance(rng, (list, tuple)) or len(rng) != 2):
+        raise InputError(f"the plan's tide_range_m {rng!r} is not [LOW, HIGH]; fix or remove "
+                         "it")
+    try:
+        w, lo, hi = water_levels(0.0 if w is None else w, None if rng is None else tuple(rng))
+    except InputError as exc:
+        raise InputError(f"the plan's water levels: {exc}") from None
+    return {"water_level_m": w, "tide_range_m": None if rng is None else [lo, hi]}

@@ -20,6 +20,7 @@ from ..terrain.resolution import (  # noqa: F401  (also imported from here)
 from ..featurespace.reward import farthest_first
 from ..motion.routing import TO_GO_SLACK, Router
 from ..limits import reason_text
+from .feasibility import fmt_counts, recovery_beyond_budget, step_m
 
 #: Cells searched around a refused launch or recovery point for the nearest flyable one.
 NEAREST_SEARCH_CELLS = 400
@@ -112,6 +113,11 @@ class SurveyProblem:
                 raise InputError(f"--recover-radius {self.recover_radius_m!r}: give a distance "
                                  ">= 0 in metres")
             self.check_start(self.recover, "recovery point", along_m=self.budget_m)
+            if self.start is not None:  # the distance alone decides it: before the router
+                far = recovery_beyond_budget(self.start, self.recover, self.budget_m,
+                                             self.recover_radius_m, step_m(self))
+                if far is not None:
+                    raise PlanningError(far)
             self.router = Router(self, goal=self.recover, source=self.start)
             if self.start is not None and not np.isfinite(self.router.to_go(self.start)[0]):
                 raise PlanningError(
@@ -210,6 +216,12 @@ class SurveyProblem:
             out[ok] = self.space.transform(z[ok])
         return out
 
+    def cell_feature_table(self):
+        """Every cell's whitened features, (cells + 1, d), the last row NaN ("off the raster"),
+        the table :meth:`features_w` looks points up in; None where it would be too large (the
+        features are then whitened per call)."""
+        return self._whitened_cells()
+
     def _whitened_cells(self):
         """Every cell's whitened features, (cells + 1, d) with NaN rows for invalid cells and a
         last NaN row for "off the raster", computed once (as :meth:`FeatureSpace.transform`
@@ -299,7 +311,7 @@ class SurveyProblem:
                 break
         pts = np.vstack(out) if out else np.empty((0, 2))
         if len(pts) == 0:
-            counts = ", ".join(f"{k} {v}" for k, v in why.most_common()) or "none"
+            counts = fmt_counts(why)
             raise PlanningError(
                 "no location in the area satisfies the vehicle's depth and altitude limits "
                 f"(rejections: {counts}); check the vehicle profile or the area"

@@ -2,27 +2,42 @@
 
 One iteration (paper, "RRT-based Informative Path Planner"):
 
+The iterations run in **rounds** of up to ``batch`` (32) at once, never more than half the
+tree's open nodes (so while the tree is small each aim still sees the nodes grown just before
+it): a round's aims, selections, steps and leg checks are computed together, then the legs that
+pass are grown in order. Within a round the aims see the rewards and the selections see the tree
+as they stood at its start. ``batch=1`` runs the iterations one at a time. The default is a
+measured trade: on the Duxbury sample (2500 m, sparus2, 10 000 iterations, seeds 1-8, held-out
+M_K as the mean over 5 independent fits, lower is better) iterations one at a time gave 23.8 from
+a free start and 24.3 from a launch with recovery and zones; rounds of 16 gave 24.6 / 24.9, of
+32 24.2 / 24.4, of 64 25.1 / 25.1, against a seed-to-seed spread (standard deviation) of 1.2-2.2.
+
 1. **Aim.** With probability ``aim_probability`` (0.8) the target is the highest-reward of
    ``n_aim`` (100) sampled locations, the reward being the farthest-first reward R_m of the
    location's feature against ALL features collected by the tree; otherwise a random location.
    Locations are drawn from a seeded pool of ``aim_pool`` (10 000) state-valid locations with
-   features, drawn once per plan. The pool's rewards are kept current incrementally: each new leg
-   lowers them with one (pool x leg samples) distance block, so an aim costs a lookup instead of a
-   (100 x every tree feature) distance computation.
+   features, drawn once per plan. The rewards are evaluated lazily
+   (:class:`~.toolkit.LazyAims`): a location is brought up to date with the legs grown since
+   it was last looked at only when it is the highest of its sample (a stale reward is an upper
+   bound, as rewards only fall), and a run of a leg's samples whose bounding ball lies too far
+   from it is skipped with one distance; the picks are those of rewards kept current with
+   every leg, at a fraction of the work.
 2. **Select.** Among the ``k_nearest`` (50) tree nodes spatially nearest the target that still have
    budget for a step (``cost + min_step <= budget``), take the one whose path gains most from the
    target: max over nodes of R_m(z_target; Z_path(node)). The node array is searched by numpy
-   brute force (cheaper than rebuilding a k-d tree at the tree sizes reached: 10 000 nodes take
-   ~0.1 ms). Path features are not copied per node: every node stores the whitened features of
-   its own leg (padded to a fixed width by repeating a sample, which leaves a minimum unchanged)
-   and the row of its ancestors' ids, so the path features of the 50 candidates are one gather
-   over the unique ancestors.
+   brute force (cheaper than rebuilding a k-d tree at the tree sizes reached). Path features are
+   not copied per node: every node stores the whitened features of its own leg (padded to a
+   fixed width by repeating a sample, which leaves a minimum unchanged) and the row of its
+   ancestors' ids, and the compiled
+   :func:`~auvmission.featurespace.kernels.path_min_sq` scores each distinct ancestor leg once
+   per target.
 3. **Steer.** Step from the node towards the target by the expansion distance, or by the
    remaining budget when that is shorter (a final step of at least ``min_step_fraction`` x the
    expansion). When the direction needs a sharper turn than the vehicle can make on the step, the
    heading is clamped to the largest allowed turn (instead of discarding the iteration).
-4. **Check and grow.** The leg must pass ``problem.constraints.motion_valid`` with the node's
-   incoming heading; the new node stores its cost, heading, leg features and its path reward.
+4. **Check and grow.** The round's legs must pass ``problem.constraints.legs_valid`` with their
+   nodes' incoming headings; each new node stores its cost, heading, leg features and its path
+   reward.
 
    (``select="gain"``, the paper's rule and the default; ``"value"`` adds the node's path
    reward, which grows one long chain; ``"rate"`` divides that by the legs of the path.)
@@ -46,7 +61,7 @@ remains by :func:`~.completion.complete_path` (greedy on M_K; see :mod:`.complet
 worst-explained centre alone, as an earlier version did, wasted legs on centres no cell of the
 site lies near (k-means centres of a spread-out cluster): their distance cannot be lowered.
 
-Anytime: ``stop.done(iterations)`` is checked every iteration. All randomness comes from the given
+Anytime: ``stop.done(iterations)`` is checked every round. All randomness comes from the given
 generator: the same seed gives the same plan.
 """
 
@@ -56,14 +71,17 @@ import math
 
 import numpy as np
 
+from ..featurespace.kernels import path_min_sq
 from ..featurespace.reward import farthest_first
-from .base import Checks, Param, Planner, PlanResult, Status, register
+from .base import (MAX_ARC_REPAIRS, Checks, Param, Planner, PlanResult, Status,
+                   first_refused_arc, register)
 from .completion import complete_path, completion_constraints
 from .start import choose_start, step_length_m
 from .toolkit import (
     AimPool,
+    LazyAims,
     centre_distances,
-    clamp_turn,
+    leg_features,
     objective_terms,
     pairwise_distances,
     planned_max_turn,
@@ -87,9 +105,6 @@ class _Tree:
         self.mk = np.zeros((cap, k))  # the path's min distance to each k-means centre
         self.anc = np.zeros((cap, depth_max), dtype=np.int64)  # padding: the root (0)
         self.leg = np.zeros((cap, leg_max, dim))
-        self.leg_sq = np.zeros((cap, leg_max))  # |z|^2 of each leg sample
-        self.mark = np.zeros(cap, dtype=bool)  # scratch for the distinct ancestors of a query
-        self.slot = np.zeros(cap, dtype=np.int64)
         # nodes that can still take a step, compacted for the nearest-node search
         self.open_xy = np.zeros((cap, 2))
         self.open_id = np.zeros(cap, dtype=np.int64)
@@ -98,56 +113,54 @@ class _Tree:
     def _grow(self):
         cap = 2 * len(self.cost)
         for name in ("xy", "cost", "heading", "parent", "depth", "reward", "anc", "leg",
-                     "open_xy", "open_id", "mark", "slot", "leg_sq", "mk"):
+                     "open_xy", "open_id", "mk"):
             old = getattr(self, name)
             new = np.zeros((cap,) + old.shape[1:], dtype=old.dtype)
             new[: len(old)] = old
             setattr(self, name, new)
 
     def add(self, xy, cost, heading, parent, reward, leg, is_open, mk):
-        if self.n == len(self.cost):
+        """Add one node (the root: ``parent`` -1); its index."""
+        return int(self.add_many(np.reshape(xy, (1, 2)), np.array([cost]), np.array([heading]),
+                                 np.array([parent]), np.array([reward]), leg[None],
+                                 np.array([is_open]), np.reshape(mk, (1, -1)))[0])
+
+    def add_many(self, xy, cost, heading, parent, reward, leg, is_open, mk):
+        """Add nodes whose parents are in the tree already (or -1 for the root): their
+        indices. ``leg`` (n, leg_max, d) each node's leg features, padded."""
+        m = len(cost)
+        while self.n + m > len(self.cost):
             self._grow()
-        i = self.n
+        i = np.arange(self.n, self.n + m)
         self.xy[i] = xy
         self.cost[i] = cost
         self.heading[i] = heading
         self.parent[i] = parent
         self.reward[i] = reward
-        if parent < 0:
-            self.depth[i] = 0
-            self.anc[i] = 0
-        else:
-            self.depth[i] = self.depth[parent] + 1
-            self.anc[i] = self.anc[parent]
-            self.anc[i, self.depth[i]] = i
+        root = parent < 0
+        p = np.where(root, 0, parent)
+        self.depth[i] = np.where(root, 0, self.depth[p] + 1)
+        self.anc[i] = np.where(root[:, None], 0, self.anc[p])
+        self.anc[i[~root], self.depth[i[~root]]] = i[~root]
         self.mk[i] = mk
         self.leg[i] = leg
-        self.leg_sq[i] = np.einsum("ij,ij->i", leg, leg)
-        if is_open:
-            self.open_xy[self.n_open] = xy
-            self.open_id[self.n_open] = i
-            self.n_open += 1
-        self.n += 1
+        o = i[np.asarray(is_open, dtype=bool)]
+        self.open_xy[self.n_open:self.n_open + len(o)] = self.xy[o]
+        self.open_id[self.n_open:self.n_open + len(o)] = o
+        self.n_open += len(o)
+        self.n += m
         return i
-
-    def path_features(self, i):
-        return self.leg[self.anc[i, : self.depth[i] + 1]].reshape(-1, self.leg.shape[-1])
 
     def path(self, i):
         return self.xy[self.anc[i, : self.depth[i] + 1]].copy()
 
     def best_gain(self, ids, tz):
-        """For each node in ``ids``: the squared distance, less the constant |tz|^2, from
-        ``tz`` to its path's nearest feature (the paper's gain, up to a monotone map). The
-        candidates' paths share ancestors: each distinct leg is scored once."""
-        anc = self.anc[ids, : int(self.depth[ids].max()) + 1]
-        mark = self.mark[: self.n]
-        mark[anc] = True
-        u = np.flatnonzero(mark)
-        mark[u] = False
-        self.slot[u] = np.arange(len(u))
-        leg_d2 = (self.leg_sq[u] - 2.0 * (self.leg[u] @ tz)).min(axis=1)
-        return leg_d2[self.slot[anc]].min(axis=1)
+        """For each target ``tz[b]`` and each node in ``ids[b]`` ((B, k) ids, (B, d) targets):
+        the squared distance from the target to the nearest feature on the node's path (the
+        paper's gain, up to a monotone map); the candidates' paths share ancestors, so each
+        distinct leg is scored once per target (:func:`~auvmission.featurespace.kernels.path_min_sq`)."""
+        n = self.n
+        return path_min_sq(tz, ids, self.anc[:n], self.depth[:n], self.leg[:n])
 
 
 def _pad(z, width):
@@ -180,6 +193,9 @@ class InfoRRT(Planner):
         "complete": Param(True, "extend the candidate paths by coverage legs (greedy on M_K) "
                                 "while budget remains, before ranking them (never raises M_K)",
                           bool),
+        "batch": Param(32, "iterations aimed, selected, steered and checked together (at most "
+                           "half the tree's open nodes); 1: one at a time", int, low=1,
+                       high=4096),
         "select": Param("gain", "node choice among the nearest: 'gain' (R_m of the target "
                                 "against the node's path only, the paper's), 'value' (path "
                                 "reward + gain) or 'rate' (that per leg)", str,
@@ -193,8 +209,8 @@ class InfoRRT(Planner):
         """The tree's arrays (:class:`_Tree`: one node per iteration at most, each holding its
         ancestors' ids, its leg's padded features and its K centre distances; the capacity
         doubles from at most 65 536, and while it doubles the old arrays are held too), the aim
-        pool with its distance block against one leg, and the gather of the nearest nodes'
-        path features."""
+        pool and the aims' copy of the features collected, and the gather of the nearest nodes'
+        path features for a round's targets."""
         p = self.params
         step = step_length_m(problem)
         leg_max = int(math.ceil(step / float(problem.sample_spacing_m))) + 2
@@ -208,8 +224,13 @@ class InfoRRT(Planner):
             cap *= 2
         held = cap + (cap // 2 if cap > cap0 else 0)
         pool = 8.0 * p["aim_pool"] * (4 + dim + k + leg_max)
-        gather = 16.0 * min(p["k_nearest"] * depth_max, n) * leg_max * dim
-        return node * held + pool + gather
+        # the aims' copy of every collected feature (LazyAims: doubling, the old one held
+        # while it grows) and a bounding ball per run of samples
+        aims = 8.0 * 3 * n * leg_max * (dim + (dim + 2) / 2.0)
+        b = p["batch"]
+        # a round's distinct ancestor legs, their features and their distances to its targets
+        gather = 8.0 * min(b * p["k_nearest"] * depth_max, n) * leg_max * (dim + 2 * b)
+        return node * held + pool + gather + aims
 
 
 class _RRTRun:
@@ -254,13 +275,14 @@ class _RRTRun:
         tree.add(start, 0.0, np.nan, -1, 0.0, _pad(z0, self.leg_max),
                  self.budget >= self.min_step - _EPS,
                  np.minimum(self.floor, centre_distances(z0, self.centres)))
-        self.pool.collect(z0)
+        self.aims.collect(z0)
         return tree
 
     def run(self, stop) -> PlanResult:
         self.stop = stop
         start = choose_start(self.problem, self.rng, n_candidates=self.p["start_candidates"])
         self.pool = AimPool.draw(self.problem, self.p["aim_pool"], self.rng)
+        self.aims = LazyAims(self.pool)
         self.tree = self._root(start)
         it = 0
         status = None
@@ -268,8 +290,9 @@ class _RRTRun:
             if stop.done(it):
                 status = stop.status()
                 break
-            it += 1
-            if not self._iterate():
+            b = self._round_size(it)
+            it += b
+            if not self._round(b):
                 status = Status.TREE_EXHAUSTED
         path, info = self._extract()
         info.update(nodes=self.tree.n, grown=self.grown, start=start.tolist(),
@@ -277,95 +300,148 @@ class _RRTRun:
         return PlanResult(path=path, status=status, iterations=it,
                           reward=info.pop("path_reward"), rewards=self.rewards, info=info)
 
-    # ------------------------------------------------------------------ one iteration
-    def _iterate(self) -> bool:
-        """Aim, select, steer, check and grow; False when nothing is left to expand."""
+    # ------------------------------------------------------------------ one round
+    def _round_size(self, it) -> int:
+        """Iterations in the next round: up to ``batch``, and at most half the open nodes
+        (while the tree is small each aim still sees the nodes grown just before it), never
+        past the iteration limit."""
+        b = max(1, min(int(self.p["batch"]), self.tree.n_open // 2))
+        for cap in (self.stop.max_iterations, self.stop.iteration_cap):
+            if cap is not None:
+                b = min(b, int(cap) - it)
+        return max(1, b)
+
+    def _round(self, b) -> bool:
+        """``b`` iterations at once: aim, select, steer and check vectorised over the round,
+        then grow the legs that pass, in order; False when nothing is left to expand."""
         if len(self.pool) == 0 or self.tree.n_open == 0:
             return False
-        t = self._aim()
-        node = self._select(t)
-        leg = self._steer(node, self.pool.xy[t])
-        if leg is not None:
-            self._grow(node, *leg)
+        t = self._aim(b)
+        nodes = self._select(t)
+        p1, bearing, ok = self._steer(nodes, self.pool.xy[t])
+        if ok.any():
+            self._grow(nodes[ok], p1[ok], bearing[ok])
         return True
 
-    def _aim(self) -> int:
-        """Index of the pool location aimed at: the most novel of ``n_aim`` sampled ones with
-        probability ``aim_probability``, else a random one."""
+    def _aim(self, b) -> np.ndarray:
+        """Indices of the ``b`` pool locations aimed at: each the most novel of ``n_aim``
+        sampled ones with probability ``aim_probability``, else a random one (the pool's
+        rewards as they stood at the start of the round)."""
         n = len(self.pool)
-        if self.rng.random() < self.p["aim_probability"]:
-            return self.pool.most_novel(self.rng.integers(0, n, self.p["n_aim"]))
-        return int(self.rng.integers(0, n))
+        rng = self.rng
+        aimed = rng.random(b) < self.p["aim_probability"]
+        t = rng.integers(0, n, b)
+        na = int(aimed.sum())
+        if na:
+            t[aimed] = self.aims.most_novel(rng.integers(0, n, (na, self.p["n_aim"])))
+        return t
 
-    def _select(self, t) -> int:
-        """Of the ``k_nearest`` open nodes nearest the target, the one whose path gains most."""
+    def _select(self, t) -> np.ndarray:
+        """For each target: of the ``k_nearest`` open nodes nearest it, the one whose path
+        gains most."""
         tree, pool = self.tree, self.pool
         tx, tz = pool.xy[t], pool.z[t]
         k = self.p["k_nearest"]
         m = tree.n_open
         oxy = tree.open_xy[:m]
-        d2 = (oxy[:, 0] - tx[0]) ** 2 + (oxy[:, 1] - tx[1]) ** 2
+        d2 = (oxy[None, :, 0] - tx[:, None, 0]) ** 2 + (oxy[None, :, 1] - tx[:, None, 1]) ** 2
         if m > k:
-            near = np.argpartition(d2, k - 1)[:k]
-            near.sort()
+            near = np.argpartition(d2, k - 1, axis=1)[:, :k]
+            near.sort(axis=1)
         else:
-            near = np.arange(m)
+            near = np.broadcast_to(np.arange(m), (len(t), m))
         ids = tree.open_id[near]
         gain = tree.best_gain(ids, tz)
-        if np.isfinite(pool.prior_sq[t]):  # the target's distance to earlier dives caps it
-            gain = np.minimum(gain, pool.prior_sq[t] - pool.tracker.candidates_sq[t])
+        # the target's distance to earlier dives caps it (inf when there were none)
+        gain = np.minimum(gain, pool.prior_sq[t][:, None])
         if self.p["select"] != "gain":
-            tz_sq = self.pool.tracker.candidates_sq[t]
-            gain = tree.reward[ids] + np.sqrt(np.maximum(gain + tz_sq, 0.0))
+            gain = tree.reward[ids] + np.sqrt(np.maximum(gain, 0.0))
             if self.p["select"] == "rate":
                 gain = gain / (tree.depth[ids] + 1.0)
-        return int(ids[int(np.argmax(gain))])
+        return ids[np.arange(len(t)), np.argmax(gain, axis=1)]
 
-    def _steer(self, node, target):
-        """The leg from ``node`` towards ``target`` (one expansion, or the budget left, the turn
-        clamped to the vehicle's), if it passes the motion checks: ``(p1, bearing)`` or None."""
+    def _steer(self, nodes, targets):
+        """The legs from ``nodes`` towards ``targets`` (one expansion, or the budget left, the
+        turn clamped to the vehicle's), checked together: ``(ends, bearings, passed)``."""
         tree = self.tree
-        p0 = tree.xy[node]
-        dx, dy = target[0] - p0[0], target[1] - p0[1]
-        if dx * dx + dy * dy <= _EPS:
-            return None
-        step = min(self.step_max, self.budget - tree.cost[node])
-        if step < self.min_step - _EPS:
-            return None
-        h = float(tree.heading[node])
-        bearing = clamp_turn(math.atan2(dx, dy), h, planned_max_turn(self.c, step))
-        p1 = p0 + step * np.array([math.sin(bearing), math.cos(bearing)])
-        if not self.c.motion_valid(p0, p1, heading_in=(h if np.isfinite(h) else None),
-                                   along_m=float(tree.cost[node])):
-            return None
-        return p1, bearing
+        p0 = tree.xy[nodes]
+        d = targets - p0
+        cost = tree.cost[nodes]
+        step = np.minimum(self.step_max, self.budget - cost)
+        live = ((d * d).sum(axis=1) > _EPS) & (step >= self.min_step - _EPS)
+        h = tree.heading[nodes]
+        want = np.arctan2(d[:, 0], d[:, 1])
+        limit = planned_max_turn(self.c, step)
+        turn = (want - h + math.pi) % (2 * math.pi) - math.pi
+        bearing = np.where(np.isnan(h) | (np.abs(turn) <= limit), want,
+                           h + np.clip(turn, -limit, limit))
+        p1 = p0 + step[:, None] * np.column_stack([np.sin(bearing), np.cos(bearing)])
+        ok = np.zeros(len(nodes), dtype=bool)
+        i = np.flatnonzero(live)
+        if i.size:
+            ok[i] = self.c.legs_valid(p0[i], p1[i], h[i], along_m=cost[i])
+        return p1, bearing, ok
 
-    def _grow(self, node, p1, bearing):
-        """Add the node reached by the leg, with its leg's features and increment."""
+    def _grow(self, nodes, p1s, bearings):
+        """Add the nodes reached by the legs, each with its leg's features and increment (the
+        pool's rewards then drop to the new features, all legs of the round at once)."""
         tree, problem = self.tree, self.problem
-        p0 = tree.xy[node]
-        lz = problem.leg_features_w(p0, p1)
-        if len(lz) == 0:
-            lz = tree.leg[node, -1:]
-        pf = tree.path_features(node)
-        dd = (np.einsum("ij,ij->i", lz, lz)[:, None] + np.einsum("ij,ij->i", pf, pf)[None, :]
-              - 2.0 * (lz @ pf.T))
-        near_sq = dd.min(axis=1)
+        p0s = tree.xy[nodes]
+        z, counts = leg_features(problem, p0s, p1s, self.spacing)
+        # a leg without features keeps its parent's last one (collected already)
+        empty = counts == 0
+        if empty.any():
+            fill = tree.leg[nodes[empty], -1]
+            at = np.cumsum(counts)[empty]
+            z = np.insert(z, at, fill, axis=0)
+            counts = np.where(empty, 1, counts)
+        starts = np.concatenate([[0], np.cumsum(counts)])
+        leg_of = np.repeat(np.arange(len(nodes)), counts)
+        # each sample's distance to its parent's path, then the leg's most novel sample
+        n = tree.n
+        near_sq = path_min_sq(z, nodes[leg_of][:, None], tree.anc[:n], tree.depth[:n],
+                              tree.leg[:n])[:, 0]
         if self.prior_w is not None and len(self.prior_w):  # earlier dives count as the path
-            near_sq = np.minimum(near_sq, farthest_first(lz, self.prior_w) ** 2)
-        inc = float(np.sqrt(max(float(near_sq.max()), 0.0)))
-        cost = float(tree.cost[node] + math.hypot(p1[0] - p0[0], p1[1] - p0[1]))
-        reward = float(tree.reward[node] + inc)
-        tree.add(p1, cost, bearing, node, reward, _pad(lz, self.leg_max),
-                 self.budget - cost >= self.min_step - _EPS,
-                 np.minimum(tree.mk[node], centre_distances(lz, self.centres)))
-        self.pool.collect(lz)
-        self.grown += 1
-        if reward > self.best_reward:
-            self.best_reward = reward
-            self.rewards.append(reward)
+            near_sq = np.minimum(near_sq, farthest_first(z, self.prior_w) ** 2)
+        inc = np.sqrt(np.maximum(np.maximum.reduceat(near_sq, starts[:-1]), 0.0))
+        step = np.hypot(*(p1s - p0s).T)
+        cost = tree.cost[nodes] + step
+        reward = tree.reward[nodes] + inc
+        pad = starts[:-1, None] + np.minimum(np.arange(self.leg_max)[None, :], counts[:, None] - 1)
+        d2c = ((z[:, None, :] - self.centres[None, :, :]) ** 2).sum(-1)  # (samples, K)
+        mk = np.minimum(tree.mk[nodes], np.sqrt(np.minimum.reduceat(d2c, starts[:-1], axis=0)))
+        tree.add_many(p1s, cost, bearings, nodes, reward, z[pad],
+                      self.budget - cost >= self.min_step - _EPS, mk)
+        self.grown += len(nodes)
+        for r in reward:  # the best path reward so far, after each improvement
+            if r > self.best_reward:
+                self.best_reward = float(r)
+                self.rewards.append(float(r))
+        self.aims.collect(z[~empty[leg_of]], np.where(empty, 0, counts))
 
     # ------------------------------------------------------------------ the returned path
+    def _complete(self, path, pool_cd, strict):
+        """The tree path completed to the budget (:func:`~.completion.complete_path`), with the
+        turn arcs flown at its corners checked: where one is refused (in the tree's part or the
+        completion's), the path is cut before that leg and completed again from there (one leg
+        further back when the completion turns the same way again; at most
+        :data:`~.base.MAX_ARC_REPAIRS` times), so that the path ranked is one the vehicle can
+        fly rather than one the final check (:func:`~.base.fly_the_turn_arcs`) would cut short.
+        ``(waypoints, centre distances)``."""
+        for _ in range(MAX_ARC_REPAIRS):
+            full, cd = complete_path(self.problem, path, self.budget, self.step_max,
+                                     self.min_step, self.pool, pool_cd, constraints=strict)
+            bad = first_refused_arc(self.problem, full)
+            if bad is None:
+                break
+            cut = full[:bad + 1]
+            if len(cut) == len(path):  # the completion made the refused turn again
+                cut = full[:bad]
+            if len(cut) < 2:
+                break
+            path = cut
+        return full, cd
+
     def _extract(self):
         """The return rule: the top paths by reward and by the M_K each node tracks, each
         completed, ranked by M_K (sum of the completion's centre distances, which samples the
@@ -386,8 +462,7 @@ class _RRTRun:
                 continue
             legs = 0
             if p["complete"]:
-                full, cd = complete_path(self.problem, path, self.budget, self.step_max,
-                                         self.min_step, self.pool, pool_cd, constraints=strict)
+                full, cd = self._complete(path, pool_cd, strict)
                 legs = len(full) - len(path)
                 path, mk = full, float(cd @ self.weights)
             else:

@@ -25,10 +25,11 @@ import math
 import numpy as np
 
 from ..motion.legs import angle_diff, clamp_turn, sample_legs, unit, wrap
+from ..featurespace import kernels as reward_kernels
 from ..featurespace.reward import NearestTracker
 from ..motion.turns import TURN_MARGIN, pieces_valid
 
-__all__ = ["AimPool", "TURN_MARGIN", "angle_diff", "centre_distances", "clamp_turn",
+__all__ = ["AimPool", "LazyAims", "TURN_MARGIN", "angle_diff", "centre_distances", "clamp_turn",
            "leg_features", "objective_terms", "pieces_valid", "planned_max_turn", "sample_legs",
            "unit", "wrap"]
 
@@ -134,6 +135,82 @@ class AimPool:
         """Compass bearing from ``p`` to every location."""
         d = self.xy - np.asarray(p, dtype=float)
         return np.arctan2(d[:, 0], d[:, 1])
+
+
+#: Samples per bounding ball of :class:`LazyAims` (a leg's samples in runs of at most this many):
+#: a smaller ball rules out more locations, a larger one costs fewer distances. Measured on the
+#: Duxbury sample (RRT, 10 000 iterations, launch, recovery and zones): 2 -> 1.9-2.5 s per start,
+#: 4 -> 1.7-2.2 s, 8 -> 2.3-3.0 s, a whole leg (20) -> 2.4-3.8 s; the same plans.
+AIM_GROUP = 4
+
+
+class LazyAims:
+    """A pool's rewards for aiming only (InfoRRT): the features collected are kept in order,
+    and a location's reward is brought up to date with them only when it is the highest of the
+    locations sampled for an aim (:func:`auvmission.featurespace.kernels.most_novel`; rewards
+    only fall, so a stale one is an upper bound). The picks are those of an :class:`AimPool`
+    brought up to date with every leg, at a fraction of the work: most of the pool is never
+    compared with most legs. The pool itself is left as it was (its rewards against the
+    features collected before, :attr:`AimPool.prior_sq`)."""
+
+    def __init__(self, pool: AimPool, group=AIM_GROUP):
+        self.group = None if group is None else int(group)
+        self.sq = np.array(pool.tracker.sq, dtype=np.float64)
+        self.applied = np.zeros(len(pool), dtype=np.int64)
+        self.cand = np.ascontiguousarray(pool.z, dtype=np.float64)
+        d = self.cand.shape[1]
+        self.z_t = np.empty((d, 1024))  # the features, transposed for the kernel
+        self.n = 0
+        self.starts = np.zeros(257, dtype=np.int64)  # each leg's first feature, and the end
+        self.cen_t = np.empty((d, 256))  # each leg's bounding ball
+        self.rad = np.empty(256)
+        self.n_legs = 0
+
+    def collect(self, z, counts=None) -> None:
+        """Features collected, ``counts[i]`` of them from leg ``i`` (None: one leg); they are
+        appended, and nothing is computed yet but each leg's bounding ball."""
+        d = self.cand.shape[1]
+        z = np.asarray(z, dtype=np.float64).reshape(-1, d)
+        counts = np.array([len(z)] if counts is None else counts, dtype=np.int64)
+        counts = counts[counts > 0]
+        if self.group is not None:  # each leg in runs of at most ``group`` samples
+            runs = -(-counts // self.group)
+            sizes = np.full(int(runs.sum()), self.group, dtype=np.int64)
+            last = np.cumsum(runs) - 1
+            sizes[last] = counts - (runs - 1) * self.group
+            counts = sizes
+        if not len(z) or not len(counts):
+            return
+        need, g_need = self.n + len(z), self.n_legs + len(counts)
+        if need > self.z_t.shape[1]:
+            self.z_t = _grown(self.z_t, need, self.n)
+        if g_need > len(self.rad):
+            self.cen_t = _grown(self.cen_t, g_need, self.n_legs)
+            self.rad = _grown(self.rad[None, :], g_need, self.n_legs)[0]
+            starts = np.zeros(self.cen_t.shape[1] + 1, dtype=np.int64)
+            starts[:self.n_legs + 1] = self.starts[:self.n_legs + 1]
+            self.starts = starts
+        self.z_t[:, self.n:need] = z.T
+        first = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        cen = np.add.reduceat(z, first, axis=0) / counts[:, None]
+        leg = np.repeat(np.arange(len(counts)), counts)
+        self.cen_t[:, self.n_legs:g_need] = cen.T
+        self.rad[self.n_legs:g_need] = np.sqrt(np.maximum.reduceat(
+            ((z - cen[leg]) ** 2).sum(axis=1), first))
+        self.starts[self.n_legs + 1:g_need + 1] = self.n + np.cumsum(counts)
+        self.n, self.n_legs = need, g_need
+
+    def most_novel(self, rows) -> np.ndarray:
+        """For each row of location indices (r, a), the one with the highest reward."""
+        return reward_kernels.most_novel(self.sq, self.applied, self.cand, self.z_t,
+                                         self.starts, self.cen_t, self.rad, self.n_legs, rows)
+
+
+def _grown(a, need, used):
+    """``a`` (rows, n) with room for ``need`` columns, its first ``used`` kept."""
+    out = np.empty((a.shape[0], max(need, 2 * a.shape[1])), dtype=a.dtype)
+    out[:, :used] = a[:, :used]
+    return out
 
 
 def turn_towards_bearing(bearing: float, heading: float, max_turn: float) -> float:

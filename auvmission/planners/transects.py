@@ -157,6 +157,15 @@ class RandomTransect(Planner):
                            high=10_000_000),
     }
 
+    def reach_from_launch_m(self, problem) -> float:
+        """From a launch, the line runs the whole budget (less, down to a tenth of it, when the
+        way back must fit too, :data:`RETURN_FRACTIONS`): the water connected to the launch
+        must reach that far (:func:`~auvmission.planners.feasibility.precheck`)."""
+        if getattr(problem, "start", None) is None:
+            return 0.0
+        share = float(RETURN_FRACTIONS.min()) if problem.recover is not None else 1.0
+        return share * float(problem.budget_m) * (1.0 - 1e-6)
+
     def _plan(self, problem, stop, rng) -> PlanResult:
         max_tries = self.params["max_tries"]
         x0, y0, x1, y1 = problem.bathymetry.bounds

@@ -11,7 +11,7 @@ from ..core.errors import ValidationFailed
 from ..formats import lint
 from ..core.geo import to_lonlat
 from ..core.io import atomic_write, check_output
-from ..mission.model import Mission
+from ..mission.model import Mission, water_levels
 from .validate import validate
 
 
@@ -30,8 +30,13 @@ def lint_text(text: str, fmt: str, vehicle) -> list:
 
 
 def export_plan(plan, vehicle, bathymetry, path, fmt=None, vertical_mode=None, force=False,
-                overwrite=False, field=None, **writer_opts) -> ExportResult:
+                overwrite=False, field=None, water_level_m: float = 0.0, tide_range_m=None,
+                **writer_opts) -> ExportResult:
     """Turn ``plan`` into ``vehicle``'s mission, replay it, and write it to ``path``.
+
+    ``water_level_m``: the sea surface's height above the raster's vertical datum during the
+    dive, for which the depth legs are computed; ``tide_range_m``: (LOW, HIGH) of it, over which
+    the gate replays the mission (:func:`~auvmission.predive.validate.validate`).
 
     ``field``: the operating area and no-go zones the gate checks (default: the plan's own); a
     QGroundControl ``.plan`` also carries them as its geofence. The gate also checks the dive's
@@ -50,7 +55,9 @@ def export_plan(plan, vehicle, bathymetry, path, fmt=None, vertical_mode=None, f
         # The default is altitude where the vehicle's software has it, but in a MAVLink file
         # altitude legs need frame 10: without it, this format is flown in depth mode.
         vertical_mode = "depth"
-    mission = Mission.from_plan(plan, vehicle, bathymetry, vertical_mode=vertical_mode)
+    water_levels(water_level_m, tide_range_m)  # refused before any work
+    mission = Mission.from_plan(plan, vehicle, bathymetry, vertical_mode=vertical_mode,
+                                water_level_m=water_level_m)
     formats.check_vehicle_can_take(mission, name, vehicle)
     if field is None and hasattr(plan, "field_geometry"):
         field = plan.field_geometry()
@@ -68,7 +75,8 @@ def export_plan(plan, vehicle, bathymetry, path, fmt=None, vertical_mode=None, f
     reread = entry.read_text(text, str(path))
     report = validate(reread, bathymetry, vehicle, format_findings=findings, source=str(path),
                       field=field, launch=launch, recover=recover,
-                      recover_radius_m=getattr(plan, "recover_radius_m", None))
+                      recover_radius_m=getattr(plan, "recover_radius_m", None),
+                      water_level_m=water_level_m, tide_range_m=tide_range_m)
     if not report.passed and not force:
         raise ValidationFailed(
             f"the mission failed validation ({len(report.errors)} error(s)); nothing was written "

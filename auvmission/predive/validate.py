@@ -18,6 +18,15 @@ The replay
 * The track is sampled every metre or half a cell, whichever is finer, with the bilinear
   seafloor depth of :meth:`~auvmission.terrain.bathymetry.Bathymetry.depth_at`.
 
+Water level
+-----------
+The raster's depths are below its vertical datum. At water level ``L`` (m above the datum) a
+raster depth ``d`` is ``d + L`` below the surface; a replay at ``L`` is the replay over
+:func:`~auvmission.mission.model.at_water_level`. :func:`validate` replays at the dive's water
+level for the totals and the profile, and each rule the water level moves at the end of the
+tide range that is worst for it (:func:`_water_side`): clearance at the lowest water, depths and
+imaging too high at the highest.
+
 Duration (never underestimated)
 -------------------------------
 The replayed track at each leg's speed (turn arcs included); where a leg's depth changes faster
@@ -63,7 +72,8 @@ from ..terrain.bathymetry import Bathymetry
 from ..motion.corridor import exact_extremes
 from ..core.errors import InputError
 from ..motion.field import Drift, checked_against
-from ..mission.findings import ERROR, RULES, WARNING, Finding, Report
+from ..mission.findings import ERROR, RULES, WARNING, Finding, Report, level_words
+from ..mission.model import at_water_level, water_levels
 from ..formats import lint
 from ..core.geo import from_lonlat, to_lonlat
 from ..core.io import jsonable
@@ -109,14 +119,90 @@ def _pos(v) -> bool:
     return v is not None and math.isfinite(v) and v > 0
 
 
-# ---------------------------------------------------------------------------- replay
+# ---------------------------------------------------------------------------- water level
+#: The rules the lowest water makes worst: the seafloor nearer a vehicle held at a depth below
+#: the surface (clearance, grounding, imaging too low), an altitude leg shallower, seafloor that
+#: dries. The rules the highest water makes worst: the depths (rating, an altitude leg deeper)
+#: and imaging too high. :func:`_water_side` sorts a finding into one of them.
+_LOW_WATER_RULES = ("seafloor_unknown", "grounding", "altitude_below_min",
+                    "shallower_than_operating")
+_HIGH_WATER_RULES = ("depth_beyond_rating",)
+_BOTH_SIDES = ("imaging_altitude", "unsafe_within_drift")
+
+
+def _water_side(f):
+    """``"low"``, ``"high"`` or None: at which end of the tide ``f``'s rule is worst (None: the
+    water level does not move it)."""
+    if f.rule in _LOW_WATER_RULES:
+        return "low"
+    if f.rule in _HIGH_WATER_RULES:
+        return "high"
+    if f.rule in _BOTH_SIDES:
+        if f.limit is None or f.measured is None:
+            return "low"  # unsurveyed or dry seafloor within the drift radius
+        return "high" if f.measured > f.limit else "low"
+    return None
+
+
 def validate(mission, bathymetry, vehicle, format_findings=None, source=None,
-             field=None, launch=None, recover=None, recover_radius_m=None) -> Report:
+             field=None, launch=None, recover=None, recover_radius_m=None,
+             water_level_m: float = 0.0, tide_range_m=None) -> Report:
     """Replay ``mission`` over ``bathymetry`` for ``vehicle`` and return the :class:`Report`;
     ``field``: the operating area and no-go zones (:class:`auvmission.motion.field.FieldGeometry`);
     ``launch`` and ``recover``: projected (x, y) in the bathymetry's CRS where the dive is
     launched and recovered, ``recover_radius_m`` (default: the waypoint tolerance) how near the
-    recovery point it must end (:func:`_dive_end_findings`); None: not checked."""
+    recovery point it must end (:func:`_dive_end_findings`); None: not checked.
+
+    ``water_level_m`` (W) and ``tide_range_m`` (LOW, HIGH; default W alone): the sea surface's
+    height above the raster's vertical datum during the dive and its lowest and highest during
+    it (:func:`~auvmission.mission.model.water_levels`). A raster depth ``d`` is ``d + L`` below
+    the surface at level L. The totals and the profile are the replay at W; the rules the water
+    level moves are replayed at the end of the range that is worst for them (:func:`_water_side`:
+    clearance at the lowest water, depths and imaging too high at the highest), each such
+    finding naming its level (``water_level_m``)."""
+    w, lo, hi = water_levels(water_level_m, tide_range_m)
+    args = (format_findings, source, field, launch, recover, recover_radius_m)
+    report = _replay(mission, at_water_level(bathymetry, w), vehicle, *args)
+    if w == lo == hi == 0.0:
+        return report
+    ranged = hi - lo > 1e-9
+
+    def at(level, side):
+        rep = report if level == w else _replay(mission, at_water_level(bathymetry, level),
+                                                vehicle, *args)
+        which = f"{side}est water" if ranged else "water level"
+        out = []
+        for f in rep.findings:
+            if _water_side(f) == side:
+                f.message = f"at the {which}, {level_words(level)}: {f.message}"
+                f.water_level_m = float(level)
+                out.append(f)
+        return out, rep
+
+    keep = [f for f in report.findings if _water_side(f) is None]
+    low_f, low_rep = at(lo, "low")
+    high_f, high_rep = at(hi, "high")
+    findings = keep + low_f + high_f
+    order = {ERROR: 0, WARNING: 1}
+    findings.sort(key=lambda f: (order.get(f.severity, 2),
+                                 f.along_track_m if f.along_track_m is not None else -1.0))
+    report.findings = findings
+    t = report.totals
+    t["water_level_m"] = w
+    if ranged:
+        t["tide_low_m"], t["tide_high_m"] = lo, hi
+        t["min_altitude_low_water_m"] = low_rep.totals.get("min_altitude_m")
+        t["max_depth_high_water_m"] = high_rep.totals.get("max_depth_m")
+    report.water_level_m = w
+    report.tide_range_m = (lo, hi)
+    return report
+
+
+# ---------------------------------------------------------------------------- replay
+def _replay(mission, bathymetry, vehicle, format_findings=None, source=None,
+            field=None, launch=None, recover=None, recover_radius_m=None) -> Report:
+    """The replay of :func:`validate` at one water level: ``bathymetry``'s depths are below
+    the sea surface (:func:`~auvmission.mission.model.at_water_level`)."""
     wps = list(mission.waypoints)
     if len(wps) < 2:
         raise InputError("the mission has fewer than two waypoints; nothing to validate")
@@ -579,10 +665,11 @@ def replayed_xy(mission, bathymetry, vehicle) -> np.ndarray:
 
 
 def validate_file(path, bathymetry, vehicle, fmt=None, mission=None, field=None, launch=None,
-                  recover=None, recover_radius_m=None) -> Report:
+                  recover=None, recover_radius_m=None, water_level_m: float = 0.0,
+                  tide_range_m=None) -> Report:
     """Read any supported mission file, lint it against the format rules, and replay it
     (against ``field``'s operating area and no-go zones, and the launch and recovery point, when
-    given; as :func:`validate`).
+    given; over the water level and the tide range given; as :func:`validate`).
 
     ``mission`` is the file already read (to avoid reading it twice)."""
     p = Path(path)
@@ -591,7 +678,8 @@ def validate_file(path, bathymetry, vehicle, fmt=None, mission=None, field=None,
     name = mission.source_format or (formats.get(fmt).name if fmt else None)
     format_findings = lint.lint_file(p, name, vehicle) if name else []
     return validate(mission, bathymetry, vehicle, format_findings=format_findings, source=str(p),
-                    field=field, launch=launch, recover=recover, recover_radius_m=recover_radius_m)
+                    field=field, launch=launch, recover=recover, recover_radius_m=recover_radius_m,
+                    water_level_m=water_level_m, tide_range_m=tide_range_m)
 
 
 def _check_same_place(lat, lon, bathy):

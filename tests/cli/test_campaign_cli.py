@@ -40,7 +40,7 @@ def done(tmp_path_factory, launches):
     return res, out
 
 
-def test_campaign_writes_every_file_and_exits_0(done):
+def test_campaign_writes_every_file_and_exits_0(done, launches):
     res, out = done
     assert res.exit_code == 0, res.output
     names = sorted(p.name for p in out.iterdir())
@@ -54,6 +54,12 @@ def test_campaign_writes_every_file_and_exits_0(done):
     assert t2["m_k"] <= t1["m_k"] + 1e-9 and t2["m_c"] >= t1["m_c"]
     assert t2["m_k_held_out"] <= t1["m_k_held_out"] + 1e-9
     assert "| dive 2 |" in (out / "campaign.md").read_text()
+    # the summary says where each dive starts (each its own --launch)
+    for k, (d, given) in enumerate(zip(rec["dives"], launches), start=1):
+        lat, lon = (float(v) for v in given.split(","))
+        assert d["launch"]["chosen"] == "--launch"
+        assert abs(d["launch"]["lat"] - lat) < 1e-6 and abs(d["launch"]["lon"] - lon) < 1e-6
+        assert f"dive {k}: " in res.output and f"from {d['launch']['lat']:.6f}," in res.output
     for k in (1, 2):
         plan = SurveyPlan.load(out / f"dive{k}.geojson")
         assert plan.metrics["campaign"]["dive"] == k and plan.length_m <= 600 + 1e-6
@@ -142,3 +148,31 @@ def test_prior_off_the_raster_and_bad_labels_are_one_line(tmp_path):
               "-o", tmp_path / "o")
     assert_clean_error(res, "no class column")
     assert not (tmp_path / "o").exists()
+
+
+def test_a_flown_dives_log_as_prior_sends_the_next_dive_elsewhere(tmp_path):
+    """`campaign --prior` reads an ArduSub telemetry log (the flown dive of
+    tests/data/flights): the track flown under water counts as collected, and the next dive from
+    the same launch goes where that dive did not (a dive planned without the prior from there
+    runs along it: 45 % of its track within 20 m of the flown one, 29 m on average)."""
+    from scipy.spatial import cKDTree
+
+    from auvmission.review import flown_track
+    from cli_helpers import ROOT
+
+    log = ROOT / "tests" / "data" / "flights" / "flight_trimmed.tlog"
+    SAMPLE = ROOT / "samples" / "duxbury_hull_5m.tif"
+    out = tmp_path / "next"
+    res = run("campaign", SAMPLE, "--vehicle", "bluerov2", "--dives", 1, "--budget", 500,
+              "--iterations", 200, "--restarts", 1, "--planner", "rrt",
+              "--launch", "42.24943814,-70.71768805", "--recover", "launch", "--prior", log,
+              "-o", out)
+    assert res.exit_code == 0, res.output
+    rec = json.loads((out / "campaign.json").read_text())
+    assert rec["prior_samples"] > 1000 and rec["table"][0]["after"] == "prior tracks"
+    crs = Bathymetry.open(SAMPLE).crs
+    flown = cKDTree(np.asarray(flown_track(log, crs)))
+    wp = np.asarray(SurveyPlan.load(out / "dive1.geojson").waypoints)
+    pts = np.vstack([np.linspace(a, b, 20) for a, b in zip(wp[:-1], wp[1:])])
+    d, _ = flown.query(pts)
+    assert d.mean() > 60.0 and (d < 20.0).mean() < 0.25, (d.mean(), (d < 20.0).mean())

@@ -109,7 +109,7 @@ def test_backprop_matches_the_patten_formula():
     q_a = 0.9 * 2 + (4 + q_c) / 2
     q_b = 0.9 * 1 + 2
     q_root = (1 + 2 * q_a + q_b) / 4
-    assert t.N == [4, 2, 1, 1]
+    assert list(t.N) == [4, 2, 1, 1]
     assert t.Q[c] == pytest.approx(q_c)
     assert t.Q[a] == pytest.approx(q_a)
     assert t.Q[b] == pytest.approx(q_b)
@@ -210,3 +210,233 @@ def test_sequential_rewards_brute_force():
 def test_bad_parameters(problem, params):
     with pytest.raises(InputError):
         run(problem, iterations=1, **params)
+
+
+# ---------------------------------------------------------------------- the compiled kernels
+needs_numba = pytest.mark.skipif(not mcts.kernels.AVAILABLE, reason="numba is not installed")
+
+
+def _random_tree(rng, n=60, eta=0.9):
+    """A tree grown by random attachment, backed up with random values."""
+    t = mcts.SearchTree(eta=eta, capacity=8)
+    d = 3
+    t.add(-1, (0.0, 0.0), math.nan, 0.0, 0.0, rng.normal(size=(1, d)))
+    t.backprop(0, float(rng.uniform(0, 2)))
+    for _ in range(n - 1):
+        u = int(rng.integers(0, len(t)))
+        v = t.add(u, rng.normal(size=2), float(rng.uniform(-3, 3)),
+                  float(t.cost[u] + rng.uniform(1, 5)), float(rng.uniform(0, 3)),
+                  rng.normal(size=(int(rng.integers(0, 6)), d)))
+        t.backprop(v, float(rng.uniform(0, 5)))
+    t.dead[rng.random(len(t)) < 0.2] = True
+    t.dead[0] = False
+    t.closed[rng.random(len(t)) < 0.5] = True
+    return t
+
+
+@needs_numba
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_tree_kernels_equal_their_references(seed):
+    K = mcts.kernels
+    rng = np.random.default_rng(seed)
+    t = _random_tree(rng)
+    for root_norm in (False, True):
+        t.max_return = float(t.Q.max()) if root_norm else 0.0
+        args = (t._first_kid, t._next_sib, t._dead, t._N, t._Q, t._depth, t._max_q,
+                t.max_return, root_norm)
+        for u in range(len(t)):
+            for c_uct in (0.0, 0.7, 5.0):
+                assert K._uct_compiled(u, c_uct, *args) == K.uct_child_numpy(u, c_uct, *args)
+        for budget in (6.0, 12.0, 1e9):
+            sel = []
+            for f in (K._select_compiled, K.select_numpy):
+                dead = t._dead.copy()
+                sel.append((f(t._closed, dead, t._n_kids, t._first_kid, t._next_sib, t._cost,
+                              t._depth, t._N, t._Q, t._max_q, t.max_return, root_norm, 1.4,
+                              2, budget, 1e-9, 1.0), dead))
+            assert sel[0][0] == sel[1][0]
+            np.testing.assert_array_equal(sel[0][1], sel[1][1])
+    # the backup: compiled and interpreted, bit for bit
+    outs = []
+    nodes = rng.permutation(len(t))[:20]
+    for f in (K._backprop_compiled, K._backprop):
+        N, Q, r, mq = t._N.copy(), t._Q.copy(), t._r.copy(), t._max_q.copy()
+        for v in nodes:
+            f(int(v), 1.5, t._parent, t._depth, t._first_kid, t._next_sib, N, Q, t._R, r,
+              t.eta_pow, mq)
+        outs.append((N, Q, r, mq))
+    for a, b in zip(*outs):
+        np.testing.assert_array_equal(a, b)
+
+
+@needs_numba
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_policy_and_reward_kernels_equal_their_references(seed):
+    K = mcts.kernels
+    rng = np.random.default_rng(seed)
+    alt = np.radians(np.asarray(mcts.ALT_OFFSETS_DEG, dtype=float))
+    # expansion candidates: with and without a heading, with siblings
+    for _ in range(50):
+        hp, h = rng.uniform(-math.pi, math.pi, 2)
+        h = math.nan if rng.random() < 0.2 else h
+        sib = rng.uniform(-math.pi, math.pi, int(rng.integers(0, 4)))
+        args = (hp, h, float(rng.uniform(0.2, 3.2)), alt, sib, math.radians(20.0),
+                float(rng.normal()), float(rng.normal()), float(rng.uniform(1, 100)))
+        cand, ends = K.expansion_candidates(*args)
+        ref_c, ref_e = K.expansion_candidates_numpy(*args)
+        np.testing.assert_array_equal(cand, ref_c)
+        np.testing.assert_array_equal(ends, ref_e)
+    # the policy's arithmetic: Policy.candidates is the reference of the expansion candidates
+    d2 = rng.uniform(0, 5, 300)
+    d2[::17] = np.inf
+    idx = rng.integers(0, 300, (4, 9, 10))
+    xy = rng.normal(size=(300, 2))
+    np.testing.assert_array_equal(K.rollout_targets(idx, d2, xy),
+                                  K.rollout_targets_numpy(idx, d2, xy))
+    # samples along polylines, their cells' features, rewards against a tree path
+    wps = rng.uniform(0, 200, (5, 6, 2))
+    n_wp = np.array([0, 3, 6, 1, 2], dtype=np.int64)
+    ox, oy = rng.uniform(0, 200, 5), rng.uniform(0, 200, 5)
+    pts, counts, bounds = K.polyline_samples(ox, oy, wps, n_wp, 7.3)
+    ref = K.polyline_samples_numpy(ox, oy, wps, n_wp, 7.3)
+    for a, b in zip((pts, counts, bounds), ref):
+        np.testing.assert_array_equal(a, b)
+    table = rng.normal(size=(30 * 40 + 1, 3))
+    table[rng.random(len(table)) < 0.1] = np.nan
+    table[-1] = np.nan
+    geo = (-10.0, 5.0, 160.0, -4.0, 40.0, 30.0)  # c, a, f, e, rows, cols
+    z = K.cell_features(pts, table, geo)
+    np.testing.assert_array_equal(z, K.cell_features_numpy(pts, table, geo))
+    assert np.isnan(z).any() and np.isfinite(z).any()
+    t = _random_tree(rng)
+    good = np.isfinite(z).all(axis=1)
+    for node in (0, len(t) - 1, int(rng.integers(0, len(t)))):
+        got = K.path_farthest(z, good, bounds, t.store, t._parent, t._f_lo, t._f_hi, node)
+        want = K.path_farthest_numpy(z, good, bounds, t.store, t._parent, t._f_lo, t._f_hi,
+                                     node)
+        np.testing.assert_array_equal(got, want)
+        # and against plain recomputation
+        prefix = t.path_features(node)
+        for s in np.flatnonzero(good)[:10]:
+            g = np.searchsorted(bounds, s, side="right") - 1
+            before = [j for j in range(bounds[g], s) if good[j]]
+            pool = np.vstack([prefix, z[before]])
+            assert got[s] == pytest.approx(np.linalg.norm(pool - z[s], axis=1).min())
+        for tau in (0, 3):
+            for a, b in zip(K.rollout_returns(got, counts, n_wp, t.eta_pow, tau),
+                            K.rollout_returns_numpy(got, counts, n_wp, t.eta_pow, tau)):
+                np.testing.assert_array_equal(a, b)
+    # numpy's own summation (the rewards' sums and the simulation value's mean), bit for bit
+    for n in list(range(0, 40)) + [127, 128, 129, 300, 1001]:
+        a = rng.exponential(size=n) * 10.0 ** rng.uniform(-3, 3, n)
+        assert K.np_sum(a) == a.sum()
+
+
+@needs_numba
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_rollout_round_kernels_equal_their_references(seed):
+    """One round of rollouts built and accepted, compiled and interpreted: the same legs, the
+    same states, the same rejections."""
+    K = mcts.kernels
+    rng = np.random.default_rng(seed)
+    n, k_max = 6, 12
+    alt = np.radians(np.asarray(mcts.ALT_OFFSETS_DEG, dtype=float))
+    # step, min step, budget, slack, turn limit, radius, tolerance, 1 - margin, formula
+    pol = (10.0, 1.0, 100.0, 1e-7, 0.6, 5.0, 1.2, 0.95, float(seed % 2))
+    st0 = np.column_stack([rng.uniform(0, 50, n), rng.uniform(0, 50, n),
+                           rng.uniform(-3, 3, n), rng.uniform(0, 95, n)])
+    st0[0, 2] = np.nan
+    ist0 = np.zeros((n, 3), dtype=np.int64)
+    ist0[:, 1] = rng.random(n) < 0.5
+    ist0[:, 2] = rng.integers(0, 3, n)
+    aim = rng.random((n, k_max)) < 0.5
+    uu = rng.random((n, k_max))
+    tgt = rng.uniform(0, 50, (n, k_max, 2))
+    results = []
+    for rnd, acc in ((K._round_compiled, K._accept_compiled),
+                     (K._rollout_round, K._rollout_accept)):
+        st, ist = st0.copy(), ist0.copy()
+        short = np.full((n, 3), np.nan)
+        L = 2 + n * (K.MAX_CANDIDATES + 8)
+        bufs = [np.zeros((L, 2)), np.zeros((L, 2)), np.zeros(L), np.zeros(L), np.zeros(L)]
+        plan = np.zeros((n, 3), dtype=np.int64)
+        active = np.arange(n, dtype=np.int64)
+        while True:
+            m, need = rnd(active, n, st, ist, aim, uu, tgt, k_max, 8, pol, alt, short, 2,
+                          *bufs, plan)
+            if not need:
+                break
+            for i in np.flatnonzero(~np.isnan(short[:, 2])):
+                short[i, :2] = short[i, 2], 0.5
+        crng = np.random.default_rng(seed + 100)
+        codes = np.where(crng.random(2 + m) < 0.3, crng.integers(1, 12, 2 + m), 0).astype(np.int8)
+        wps = np.zeros((n, k_max, 2))
+        rej = np.zeros(K.N_CODES, dtype=np.int64)
+        still = np.empty(n, dtype=np.int64)
+        n_still = acc(active, n, st, ist, wps, plan, codes, bufs[1], bufs[4], k_max, pol, rej,
+                      still)
+        results.append((m, [b[:2 + m] for b in bufs], plan, st, ist, wps, rej, still[:n_still]))
+    a, b = results
+    assert a[0] == b[0] and a[0] > 0
+    for x, y in zip(a[1], b[1]):
+        np.testing.assert_array_equal(x, y)
+    for x, y in zip(a[2:], b[2:]):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_plan_without_the_feature_table_is_the_same(problem, monkeypatch):
+    """Where the problem's features are not a table lookup, the features are asked of the
+    problem: the same plan."""
+    from auvmission.planners.mcts import rollouts
+    _, a = run(problem, seed=4, iterations=60)
+    monkeypatch.setattr(rollouts, "feature_table", lambda problem: None)
+    _, b = run(problem, seed=4, iterations=60)
+    assert b.run_state.engine.table is None
+    np.testing.assert_array_equal(a.path, b.path)
+    assert a.rewards == b.rewards
+
+
+@needs_numba
+def test_plan_without_numba_is_the_same(problem, monkeypatch):
+    """The references of the compiled kernels give the same plan."""
+    _, a = run(problem, seed=5, iterations=40)
+    monkeypatch.setattr(mcts.kernels, "AVAILABLE", False)
+    _, b = run(problem, seed=5, iterations=40)
+    np.testing.assert_array_equal(a.path, b.path)
+    assert a.rewards == b.rewards
+    assert len(a.run_state.tree) == len(b.run_state.tree)
+
+
+@needs_numba
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
+def test_kernel_draws_are_numpys(seed):
+    """The kernels' draws (numpy's PCG64, its ``random()`` and ``integers(0, n)``) are numpy's
+    own, bit for bit, and the generator goes on from where they stopped."""
+    K = mcts.kernels
+    ours, ref = np.random.default_rng(seed), np.random.default_rng(seed)
+    ours.integers(0, 10, 3)  # a kept 32-bit half to start from
+    ref.integers(0, 10, 3)
+    bits = K.bits_of(ours)
+    for n_double, n_below, below in ((1, 100, 2000), (108, 1080, 2000), (0, 7, 1), (3, 5, 7),
+                                     (2, 9, 2 ** 31 + 5), (1, 3, 2 ** 32)):
+        d, k = K.draws(bits, n_double, n_below, below)
+        np.testing.assert_array_equal(d, ref.random(n_double))
+        np.testing.assert_array_equal(k, ref.integers(0, below, n_below))
+    K.store_bits(ours, bits)
+    assert ours.random() == ref.random()
+    np.testing.assert_array_equal(ours.integers(0, 100, 9), ref.integers(0, 100, 9))
+    assert K.bits_of(np.random.Generator(np.random.MT19937(seed))) is None
+
+
+def test_plan_with_numpys_draws_and_asked_turn_limits_is_the_same(problem, monkeypatch):
+    """The draws made by numpy instead of the kernels, and the turn limit of every shorter step
+    asked of the policy instead of computed in the kernel: the same plan."""
+    from auvmission.planners.mcts import rollouts
+    _, a = run(problem, seed=6, iterations=80)
+    assert a.run_state.engine.pol_t[8] == 1.0  # the formula is the constraints' here
+    monkeypatch.setattr(mcts.kernels, "bits_of", lambda rng: None)
+    args = rollouts.Policy.kernel_args
+    monkeypatch.setattr(rollouts.Policy, "kernel_args", lambda self: args(self)[:8] + (0.0,))
+    _, b = run(problem, seed=6, iterations=80)
+    np.testing.assert_array_equal(a.path, b.path)
+    assert a.rewards == b.rewards

@@ -29,9 +29,9 @@ One iteration (paper, "MCTS-based Informative Path Planner", algorithm InfoMCTS)
    can make is approached with the largest allowed turn. The preferred heading is followed by
    alternatives at +-15, 30, 45, 60, 90, 120, 150 and 180 degrees from it (those within the turn
    limit); a child's heading must differ from its siblings' by at least
-   ``min_sibling_angle_deg`` (20). All candidates are checked at once (``Constraints.legs_valid``) with
-   the node's incoming heading; the first valid one is the new child. When none is valid the
-   expansion is skipped (paper) and counted as an iteration.
+   ``min_sibling_angle_deg`` (20). All candidates are checked at once
+   (``Constraints.leg_codes``) with the node's incoming heading; the first valid one is the new
+   child. When none is valid the expansion is skipped (paper) and counted as an iteration.
 
 3. **Simulate.** ``n_rollouts`` (4) rollouts from the new node follow the same action policy
    (aiming among ``n_aim_rollout`` (10) pool locations against the tree's features; no sibling
@@ -83,9 +83,12 @@ length never exceeds the budget.
 Anytime: ``stop.done(iterations)`` is checked every iteration; all randomness comes from the given
 generator, so the same seed gives the same plan.
 
-The units: :mod:`.tree` (the search tree and the backup), :mod:`.rollouts` (the action policy,
-the rollouts and the leg rewards), :mod:`.search` (one plan's state: select, expand, simulate)
-and :mod:`.extract` (the returned path).
+The units: :mod:`.tree` (the search tree, in arrays, and the backup), :mod:`.rollouts` (the
+action policy, the rollouts and the leg rewards), :mod:`.search` (one plan's state: select,
+expand, simulate), :mod:`.extract` (the returned path) and :mod:`.kernels` (the compiled steps
+of an iteration: the descent, the backup, an expansion's candidates, a round of rollout legs and
+their acceptance, the samples' features and their rewards; each with a numpy reference that
+gives the same numbers where numba is not installed).
 """
 
 from __future__ import annotations
@@ -96,7 +99,7 @@ from ..base import Checks, Param, Planner, PlanResult, register
 from ..start import step_length_m
 from .rollouts import ALT_OFFSETS_DEG, CHAIN_HORIZON, sequential_rewards
 from .search import MAX_EXPAND_FAILURES, MCTSRun
-from .tree import SearchTree
+from .tree import INITIAL_CAPACITY, NODE_ARRAY_BYTES, SearchTree
 
 __all__ = ["ALT_OFFSETS_DEG", "CHAIN_HORIZON", "InfoMCTS", "MAX_EXPAND_FAILURES", "SearchTree",
            "sequential_rewards"]
@@ -144,22 +147,27 @@ class InfoMCTS(Planner):
         return MCTSRun(problem, self.params, rng).run(stop)
 
     def memory_estimate(self, problem, iterations: int) -> float:
-        """The tree (:class:`.tree.SearchTree`: one node per iteration at most, each with its
-        leg's features every ``reward_spacing_cells``, its best rollout continuation, up to the
-        budget in expansions, and about a kilobyte of Python lists), one round of rollouts (the
-        random draws of every step of every rollout, each comparing ``n_aim_rollout`` pool
-        locations, and the features sampled along them for their rewards) and the aim pool."""
+        """The tree (:class:`.tree.SearchTree`: one node per iteration at most, each a row of
+        its arrays and its leg's features every ``reward_spacing_cells`` in the feature store,
+        both grown by doubling from room for :data:`.tree.INITIAL_CAPACITY` nodes, so up to
+        three times that while they grow, and its best rollout continuation, up to the budget
+        in expansions), one round of rollouts (the random draws of every step of every
+        rollout, each comparing ``n_aim_rollout`` pool locations, the legs of a round, and the
+        features sampled along them for their rewards) and the aim pool."""
         p = self.params
         budget = float(problem.budget_m)
         step = step_length_m(problem)
         dim = int(problem.space.n_features_)
         spacing = float(p["reward_spacing_cells"]) * float(problem.cell_size)
         legs = math.ceil(budget / step) + 2
-        leg_feats = (math.ceil(step / spacing) + 1) * dim * 8.0 + 112
-        node = 1024.0 + leg_feats + legs * 16.0 + 112
+        leg_feats = (math.ceil(step / spacing) + 1) * dim * 8.0
+        node = 3.0 * (NODE_ARRAY_BYTES + leg_feats) + legs * 16.0 + 112 + 72
         k_max = legs + 2 * p["rollout_retries"]
         draws = p["n_rollouts"] * k_max * (p["n_aim_rollout"] * 16.0 + 200)
+        round_legs = 2.0 * p["n_rollouts"] * (16 + k_max) * 64.0
         samples = p["n_rollouts"] * (budget / spacing + legs) * (dim * 24.0 + 48)
-        path = legs * leg_feats * 2
-        pool = 8.0 * p["aim_pool"] * (6 + dim)
-        return node * (int(iterations) + 1) + draws + samples + path + pool
+        path = legs * (leg_feats + 112) * 2
+        pool = 8.0 * p["aim_pool"] * (8 + dim)
+        first = INITIAL_CAPACITY * (NODE_ARRAY_BYTES + leg_feats)  # the arrays' first size
+        return (node * (int(iterations) + 1) + first + draws + round_legs + samples + path
+                + pool)

@@ -65,12 +65,10 @@ class Extractor:
         start = (float(path[-1, 0]), float(path[-1, 1]), h, cost)
         rolls = self.engine.run(start, self.run.pool.d2, n_roll=COMPLETION_ROLLOUTS,
                                 retries=COMPLETION_RETRIES)[0]
-        z0 = self.problem.features_w(path[:1])
-        prefix = np.vstack([z0[np.isfinite(z0).all(axis=1)],
-                            self.engine.features(path[:-1], path[1:])])
+        prefix = self.engine.path_features(path)
         _, undisc = self.engine.rewards(path[-1], prefix, rolls, len(path) - 1)
         i = int(np.argmax(undisc))
-        if not rolls[i]:
+        if not len(rolls[i]):
             return path, reward
         return np.vstack([path, np.asarray(rolls[i], dtype=float)]), reward + float(undisc[i])
 
@@ -89,8 +87,8 @@ class Extractor:
         if len(full) <= len(prefix):
             return path, reward, 0
         n_cover = len(full) - len(prefix)
-        _, undisc = self.engine.rewards(prefix[-1], t.path_features(node),
-                                        [[tuple(q) for q in full[len(prefix):]]], t.depth[node])
+        _, undisc = self.engine.rewards(prefix[-1], int(node), [full[len(prefix):]],
+                                        int(t.depth[node]))
         # stopped at an obstacle: the rollout completion may still spend the rest
         full, full_reward = self.complete(full, t.G[node] + float(undisc[0]))
         # the budget is there to be used: a continuation that ends short of it is preferred
@@ -105,7 +103,7 @@ class Extractor:
         leaf = t.greedy_leaf()
         cont = t.best_cont[leaf]
         greedy = t.path(leaf)
-        g_reward = t.G[leaf]
+        g_reward = float(t.G[leaf])
         if cont[1] is not None and len(cont[1]):
             greedy = np.vstack([greedy, cont[1]])
             g_reward += cont[0]

@@ -12,11 +12,18 @@ a step hits an obstacle (``rollout_retries`` obstacles may be met, trying the al
 are checked together and speculatively: each round builds, for every rollout, the candidates of
 its current step and the chain of preferred steps after the first candidate (up to
 :data:`CHAIN_HORIZON` steps, doubling each round), checks every leg of every rollout in one
-:meth:`~auvmission.motion.constraints.Constraints.legs_valid` call and accepts each chain up to its
+:meth:`~auvmission.motion.constraints.Constraints.leg_codes` call and accepts each chain up to its
 first failure: the outcome equals stepping one leg at a time with the same random draws.
 
 **Rewards.** A leg's reward is the farthest-first reward summed over its features sampled every
 ``reward_spacing_cells`` cells, each against the path before it and the leg's earlier samples.
+
+The rounds' legs, their acceptance, the samples' features and the rewards are compiled
+(:mod:`.kernels`); :class:`Policy` is the reference of the kernels' policy arithmetic. The
+features are looked up in the problem's table of every cell's whitened features where
+``features_w`` is that lookup (:func:`feature_table`; else they are asked of the problem), and
+the random draws are made in the kernels from the plan's generator's state where it is numpy's
+PCG64 (:func:`.kernels.bits_of`: the same numbers, in the same order, as numpy's).
 """
 
 from __future__ import annotations
@@ -26,8 +33,10 @@ import math
 import numpy as np
 
 from ...motion.kernels import farthest_first
-from ...motion.legs import TWO_PI, sample_legs
-from ..toolkit import angle_diff, planned_max_turn, wrap
+from ...motion.legs import TWO_PI
+from ..problem import SurveyProblem
+from ..toolkit import TURN_MARGIN, angle_diff, planned_max_turn, wrap
+from . import kernels
 
 #: Heading offsets (degrees) tried after the preferred heading, in this order.
 ALT_OFFSETS_DEG = (15, -15, 30, -30, 45, -45, 60, -60, 90, -90, 120, -120, 150, -150, 180)
@@ -72,6 +81,36 @@ class Policy:
                 self._turn_cache[length] = v
         return v
 
+    def kernel_args(self) -> tuple:
+        """The policy's numbers for :func:`.kernels.rollout_round`: (step, min step, budget,
+        budget slack, turn limit of a whole step, turn radius, turn tolerance, 1 - turn margin,
+        1.0 when the constraints' turn limit of a shorter step is
+        :func:`.kernels.turn_formula` of those numbers, else 0.0). That is checked here on
+        8 192 lengths up to the step (the same values, bit for bit); where it fails the kernel
+        asks :meth:`max_turns` for each shorter step instead."""
+        step = float(self.step)
+        head = (step, float(self.min_step), float(self.budget), float(self.tiny),
+                float(self.max_turn(step)))
+        try:
+            r = float(self.cons.min_turn_radius_m)
+            tol = float(self.cons.max_turn_tolerance_rad)
+            keep = 1.0 - float(TURN_MARGIN)
+            lengths = np.concatenate([np.linspace(step * 1e-6, step, 4096),
+                                      np.random.default_rng(0).uniform(0.0, step, 4096)])
+            formula = kernels.turn_formula(lengths, r, tol, keep)
+            same = (np.array_equal(formula, self.max_turns(lengths))
+                    and all(planned_max_turn(self.cons, float(v)) == f
+                            for v, f in zip(lengths[::128], formula[::128])))
+        except (AttributeError, TypeError, ValueError, ZeroDivisionError):
+            r = tol = keep = 0.0
+            same = False
+        return head + (r, tol, keep, 1.0 if same else 0.0)
+
+    def max_turns(self, lengths) -> np.ndarray:
+        """:meth:`max_turn` of many lengths at once (the same values)."""
+        return np.asarray(planned_max_turn(self.cons, np.asarray(lengths, dtype=float)),
+                          dtype=float)
+
     def preferred(self, x, y, h, length, aim, target, u):
         """The preferred heading from (x, y) with incoming heading h (NaN: none): towards
         ``target`` when ``aim`` (turn clamped), else a random turn ``u`` in [0, 1) of the
@@ -105,10 +144,56 @@ class Policy:
 
 
 # ---------------------------------------------------------------------- rollouts
-class RolloutEngine:
-    """Rollouts of the policy from a node, checked together, and their rewards."""
+class Rollouts:
+    """Waypoints of rollouts: ``wps[i, :n_wp[i]]`` for rollout ``i`` (its start not included);
+    ``rollouts[i]`` is that (k, 2) array."""
 
-    def __init__(self, problem, policy: Policy, pool, rng, params, eta):
+    def __init__(self, wps, n_wp):
+        self.wps = wps
+        self.n_wp = n_wp
+
+    @classmethod
+    def of(cls, paths) -> "Rollouts":
+        """Rollouts from waypoint sequences (each (k, 2) or a list of (x, y))."""
+        paths = [np.asarray(w, dtype=float).reshape(-1, 2) for w in paths]
+        n_wp = np.array([len(w) for w in paths], dtype=np.int64)
+        wps = np.zeros((len(paths), max(int(n_wp.max(initial=0)), 1), 2))
+        for i, w in enumerate(paths):
+            wps[i, :len(w)] = w
+        return cls(wps, n_wp)
+
+    def __len__(self):
+        return len(self.n_wp)
+
+    def __getitem__(self, i) -> np.ndarray:
+        return self.wps[i, :self.n_wp[i]]
+
+
+def feature_table(problem):
+    """(table, geo) for :func:`.kernels.cell_features`: the problem's whitened features of every
+    cell (its last row NaN: off the raster) and the raster's transform and shape, when its
+    ``features_w`` is that lookup; None otherwise (the features are then asked of the problem)."""
+    try:
+        if getattr(type(problem), "features_w", None) is not SurveyProblem.features_w:
+            return None
+        table = problem.cell_feature_table()
+        if table is None:
+            return None
+        t = problem.features.transform
+        rows, cols = problem.features.shape
+        geo = (float(t.c), float(t.a), float(t.f), float(t.e), float(rows), float(cols))
+    except (AttributeError, TypeError, ValueError):
+        return None
+    return np.ascontiguousarray(table, dtype=np.float64), geo
+
+
+class RolloutEngine:
+    """Rollouts of the policy from a node, checked together, and their rewards.
+
+    The rejections met are tallied by reason code in :attr:`rejected` and handed to the
+    constraints by :meth:`flush_rejections`."""
+
+    def __init__(self, problem, policy: Policy, pool, rng, params, eta, tree=None):
         self.problem, self.policy, self.pool, self.rng = problem, policy, pool, rng
         self.cons = problem.constraints
         self.n_rollouts = params["n_rollouts"]
@@ -116,20 +201,124 @@ class RolloutEngine:
         self.n_aim = params["n_aim_rollout"]
         self.spacing = params["reward_spacing_cells"] * float(problem.cell_size)
         self.eta = eta
+        self.tree = tree
+        self.table = feature_table(problem)
+        self.dim = int(problem.space.n_features_)
+        self.pool_xy = np.ascontiguousarray(pool.xy, dtype=np.float64)
+        self.rejected = np.zeros(kernels.N_CODES, dtype=np.int64)
+        self.eta_pow = eta ** np.arange(64)
+        self._legs = None
+        self._alloc_legs(256)
+        self._ws = {}
+        self.pol_t = policy.kernel_args()
+        #: The state of the draws made in the kernels (see :func:`.kernels.bits_of`), None
+        #: when they are numpy's own (the caller sets it and writes it back).
+        self.bits = None
+
+    # ------------------------------------------------------------------ bookkeeping
+    def _workspace(self, n_roll, k_max):
+        """(targets, st, ist, waypoints, plan, short, active, still, aim, uu) for ``n_roll``
+        rollouts of up to ``k_max`` steps, kept between runs (the waypoints of a run's
+        :class:`Rollouts` are valid until the next run)."""
+        ws = self._ws.get(n_roll)
+        if ws is None or ws[0].shape[1] < k_max:
+            k = max(k_max, 2 * ws[0].shape[1] if ws is not None else 32)
+            ws = self._ws[n_roll] = (
+                np.zeros((n_roll, k, 2)), np.zeros((n_roll, 4)),
+                np.zeros((n_roll, 3), dtype=np.int64), np.zeros((n_roll, k, 2)),
+                np.zeros((n_roll, 3), dtype=np.int64), np.full((n_roll, 3), np.nan),
+                np.arange(n_roll, dtype=np.int64), np.empty(n_roll, dtype=np.int64),
+                np.zeros((n_roll, k), dtype=bool), np.zeros((n_roll, k)),
+                np.arange(n_roll, dtype=np.int64))
+        *out, order = ws
+        if not self.pol_t[8]:
+            out[5].fill(np.nan)
+        out[6][:] = order
+        return out
+
+    def _alloc_legs(self, n):
+        self._legs = (np.zeros((n, 2)), np.zeros((n, 2)), np.zeros(n), np.zeros(n),
+                      np.zeros(n))
+
+    def _grow_legs(self, n, keep):
+        """Room for ``n`` legs, the first ``keep`` kept."""
+        old = self._legs
+        self._alloc_legs(max(n, 2 * len(old[2])))
+        for a, b in zip(self._legs, old):
+            a[:keep] = b[:keep]
+
+    def tally(self, codes) -> None:
+        """Count the rejections among reason ``codes`` (0 = valid)."""
+        for c in np.asarray(codes).tolist():
+            if c:
+                self.rejected[c] += 1
+
+    def flush_rejections(self) -> None:
+        """Hand the tallied rejections to the constraints' counts (and start a new tally)."""
+        bad = np.flatnonzero(self.rejected)
+        if bad.size:
+            self.cons.count(np.repeat(bad, self.rejected[bad]).astype(np.int64))
+        self.rejected[:] = 0
+
+    def _discount(self, n):
+        if self.tree is not None:
+            return self.tree.discount(n)
+        if len(self.eta_pow) < n:
+            self.eta_pow = self.eta ** np.arange(max(int(n), 2 * len(self.eta_pow)))
+        return self.eta_pow
+
+    # ------------------------------------------------------------------ features
+    def _z(self, pts) -> np.ndarray:
+        """Whitened features at points (NaN rows where there are none)."""
+        if self.table is not None:
+            return kernels.cell_features(pts, self.table[0], self.table[1])
+        return np.ascontiguousarray(self.problem.features_w(pts), dtype=np.float64)
+
+    def _samples(self, origins, rollouts):
+        o = np.asarray(origins, dtype=np.float64).reshape(-1, 2)
+        return kernels.polyline_samples(np.ascontiguousarray(o[:, 0]),
+                                        np.ascontiguousarray(o[:, 1]),
+                                        np.ascontiguousarray(rollouts.wps, dtype=np.float64),
+                                        np.ascontiguousarray(rollouts.n_wp, dtype=np.int64),
+                                        self.spacing)
+
+    def leg_features(self, x, y, p1):
+        """Whitened features sampled along the leg (x, y) -> ``p1`` every reward spacing
+        (invalid ones dropped)."""
+        if self.table is not None:
+            return kernels.line_features(x, y, p1, self.spacing, *self.table)
+        return self.features(np.array([[x, y]]), p1)
 
     def features(self, p0s, p1s):
         """Whitened features sampled along legs every reward spacing (invalid ones dropped)."""
-        pts, _ = sample_legs(p0s, p1s, self.spacing)
-        z = self.problem.features_w(pts)
+        p0s = np.asarray(p0s, dtype=float).reshape(-1, 2)
+        p1s = np.asarray(p1s, dtype=float).reshape(-1, 2)
+        pts = self._samples(p0s, Rollouts(np.ascontiguousarray(p1s[:, None, :]),
+                                             np.ones(len(p1s), dtype=np.int64)))[0]
+        z = self._z(pts)
         return z[np.isfinite(z).all(axis=1)]
 
+    def path_features(self, path):
+        """Whitened features sampled along a polyline every reward spacing, its first point
+        included (invalid ones dropped)."""
+        path = np.asarray(path, dtype=float).reshape(-1, 2)
+        if self.table is not None:
+            return kernels.line_features(path[0, 0], path[0, 1], path[1:], self.spacing,
+                                         *self.table, with_origin=True)
+        pts = self._samples(path[:1], Rollouts(np.ascontiguousarray(path[None, 1:]),
+                                               np.array([len(path) - 1], dtype=np.int64)))[0]
+        z = self._z(np.concatenate([path[:1], pts]))
+        return z[np.isfinite(z).all(axis=1)]
+
+    # ------------------------------------------------------------------ rollouts
     def run(self, start, aim_d2, pre=None, n_roll=None, retries=None):
         """Rollouts from ``start`` = (x, y, heading, cost) with pool rewards ``aim_d2``. Returns
-        (rollouts: one list of waypoints each, pre_ok, pre_reasons).
+        (:class:`Rollouts`, pre_codes): the reason codes of the ``pre`` legs (0 = valid; None
+        without ``pre``).
 
         ``pre`` = (p0, p1s, heading, cost) are extra legs checked in the first round (an
         expansion's candidates, ``cost`` flown before them); when the first of them fails the
-        rollouts stop after that round.
+        rollouts stop after that round (and None is returned for them).
         """
         pol, rng = self.policy, self.rng
         x0, y0, h0, c0 = start
@@ -137,168 +326,112 @@ class RolloutEngine:
         retries = self.retries if retries is None else int(retries)
         rem0 = pol.remaining(c0)
         k_max = int(math.ceil(max(rem0, 0.0) / pol.step)) + 2 * retries + 2
-        aim = rng.random((n_roll, k_max)) < pol.aim_probability
-        idx = rng.integers(0, len(self.pool), (n_roll, k_max, self.n_aim))
-        uu = rng.random((n_roll, k_max))
-        best = np.argmax(aim_d2[idx], axis=2)
-        targets = self.pool.xy[np.take_along_axis(idx, best[..., None], axis=2)[..., 0]]
-        draws = (aim.tolist(), uu.tolist(), targets.tolist())
-        # per rollout: [x, y, heading, cost, step, retry mode, retries left, waypoints]
-        state = [[x0, y0, h0, c0, 0, False, retries, []] for _ in range(n_roll)]
-        active = list(range(n_roll)) if rem0 >= pol.min_step else []
-        pre_ok = pre_reasons = None
+        aim_d2 = np.ascontiguousarray(aim_d2, dtype=np.float64)
+        tgt, st, ist, wps, plan, short, active, still, aim, uu = self._workspace(n_roll, k_max)
+        n_pre = 0 if pre is None else len(pre[1])
+        need = n_pre + n_roll * (kernels.MAX_CANDIDATES + min(CHAIN_HORIZON, k_max))
+        if need > len(self._legs[2]):
+            self._alloc_legs(max(need, 2 * len(self._legs[2])))
+        p0, p1, hin, along, lh = self._legs
+        if pre is None:
+            pre = (_NO_POINT, _NO_ENDS, math.nan, 0.0)
+        if self.bits is not None:  # the draws made in the kernel, numpy's stream
+            kernels.rollout_drawn(self.bits, float(pol.aim_probability), len(self.pool),
+                                  self.n_aim, n_roll, k_max, aim, uu, aim_d2, self.pool_xy,
+                                  float(x0), float(y0), float(h0), float(c0), retries, tgt, st,
+                                  ist, pre[1], float(pre[2]), float(pre[3]), float(pre[0][0]),
+                                  float(pre[0][1]), p0, p1, hin, along)
+        else:
+            aim = rng.random((n_roll, k_max)) < pol.aim_probability
+            idx = rng.integers(0, len(self.pool), (n_roll, k_max, self.n_aim))
+            uu = rng.random((n_roll, k_max))
+            kernels.rollout_begin(idx, aim_d2, self.pool_xy, float(x0), float(y0), float(h0),
+                                  float(c0), retries, tgt, st, ist, pre[1], float(pre[2]),
+                                  float(pre[3]), float(pre[0][0]), float(pre[0][1]), p0, p1,
+                                  hin, along)
+        n_act = n_roll if rem0 >= pol.min_step else 0
+        pol_t, alt = self.pol_t, pol.alt
+        pre_codes = None
         horizon = CHAIN_HORIZON
-        while active or pre is not None:
-            p0s, p1s, hs, costs, plans = self._round(active, state, draws, k_max, horizon, pre)
-            if not p0s:
+        while n_act or n_pre:
+            need = n_pre + n_act * (kernels.MAX_CANDIDATES + min(horizon, k_max))
+            if need > len(self._legs[2]):
+                self._grow_legs(need, n_pre)
+                p0, p1, hin, along, lh = self._legs
+            while True:
+                n_new, n_need = kernels.rollout_round(
+                    active, n_act, st, ist, aim, uu, tgt, k_max, horizon, pol_t, alt, short,
+                    n_pre, p0, p1, hin, along, lh, plan)
+                if not n_need:
+                    break
+                rows = np.flatnonzero(~np.isnan(short[:, 2]))  # a shorter last step
+                short[rows, 0] = short[rows, 2]
+                short[rows, 1] = pol.max_turns(short[rows, 2])
+            n = n_pre + n_new
+            if n == 0:
                 break
-            ok, reasons = self.cons.legs_valid(np.asarray(p0s), np.asarray(p1s),
-                                               np.asarray(hs, dtype=float),
-                                               return_reasons=True, count=False,
-                                               along_m=np.asarray(costs, dtype=float))
-            if pre is not None:
-                n_pre = len(pre[1])
-                pre_ok, pre_reasons = ok[:n_pre], reasons[:n_pre]
-                ok, reasons = ok[n_pre:], reasons[n_pre:]
-                pre = None
-                if not pre_ok[0]:
-                    return None, pre_ok, pre_reasons
-            active = self._accept(active, state, plans, ok, reasons, k_max)
+            codes = self.cons.leg_codes(p0[:n], p1[:n], hin[:n], along_m=along[:n],
+                                        reserve=True)
+            codes = np.ascontiguousarray(codes, dtype=np.int8)
+            if n_pre:
+                pre_codes = codes[:n_pre].copy()
+                n_pre = 0
+                if pre_codes[0] != 0:
+                    return None, pre_codes
+            n_act = kernels.rollout_accept(active, n_act, st, ist, wps, plan, codes, p1, lh,
+                                           k_max, pol_t, self.rejected, still)
+            active, still = still, active
             horizon *= 2
-        return [s[7] for s in state], pre_ok, pre_reasons
+        return Rollouts(wps, ist[:, 0].copy()), pre_codes
 
-    def _round(self, active, state, draws, k_max, horizon, pre):
-        """The legs of one round of checks (their starts, ends, incoming headings and the
-        distances flown before them): ``pre``'s, then each active rollout's candidates for its
-        current step and the chain of preferred steps after the first."""
-        pol = self.policy
-        aim, uu, targets = draws
-        p0s, p1s, hs, costs = [], [], [], []
-        off = 0
-        if pre is not None:
-            pre_p1s = np.atleast_2d(np.asarray(pre[1], dtype=float))
-            off = len(pre_p1s)
-            p0s.extend([tuple(pre[0])] * off)
-            p1s.extend(map(tuple, pre_p1s))
-            hs.extend([pre[2]] * off)
-            costs.extend([pre[3]] * off)
-        plans = {}
-        step, min_step = pol.step, pol.min_step
-        for i in active:
-            x, y, h, cost, k, retry, _, _ = state[i]
-            length = min(step, pol.remaining(cost))
-            a_i, u_i, t_i = aim[i], uu[i], targets[i]
-            hp = pol.preferred(x, y, h, length, a_i[k], t_i[k], u_i[k])
-            cand = pol.candidates(hp, h, length)[1:].tolist() if retry else [hp]
-            first = len(p0s) - off
-            ends = []
-            for c in cand:
-                e = (x + length * math.sin(c), y + length * math.cos(c))
-                ends.append(e)
-                p0s.append((x, y))
-                p1s.append(e)
-                hs.append(h)
-                costs.append(cost)
-            chain = []
-            if cand:
-                cx, cy = ends[0]
-                ch = cand[0]
-                ccost = cost + math.hypot(cx - x, cy - y)
-                kk = k + 1
-                k_stop = min(k_max, k + horizon)
-                while kk < k_stop:
-                    rem = pol.remaining(ccost)
-                    if rem < min_step:
-                        break
-                    ln = step if step < rem else rem
-                    hn = pol.preferred(cx, cy, ch, ln, a_i[kk], t_i[kk], u_i[kk])
-                    nx, ny = cx + ln * math.sin(hn), cy + ln * math.cos(hn)
-                    p0s.append((cx, cy))
-                    p1s.append((nx, ny))
-                    hs.append(ch)
-                    costs.append(ccost)
-                    chain.append((nx, ny, hn))
-                    ccost += math.hypot(nx - cx, ny - cy)
-                    cx, cy, ch = nx, ny, hn
-                    kk += 1
-            plans[i] = (first, ends, cand, chain)
-        return p0s, p1s, hs, costs, plans
-
-    def _accept(self, active, state, plans, ok, reasons, k_max):
-        """Advance each rollout by its checked legs up to the first failure; the rollouts that
-        go on to the next round."""
-        pol, count = self.policy, self.cons.count
-        still = []
-        for i in active:
-            first, ends, cand, chain = plans[i]
-            st = state[i]
-            n_c = len(cand)
-            okc = ok[first:first + n_c]
-            if n_c == 0 or not okc.any():
-                count(reasons[first:first + n_c])
-                if not st[5] and st[6] > 0:  # an obstacle: try the alternatives next round
-                    st[5] = True
-                    st[6] -= 1
-                    still.append(i)
-                continue  # else the rollout ends here
-            j = int(np.argmax(okc))
-            count(reasons[first:first + j])
-            _advance(st, ends[j], float(cand[j]))
-            st[5] = False
-            if j == 0 and chain:
-                okch = ok[first + n_c:first + n_c + len(chain)]
-                n_ok = len(chain) if okch.all() else int(np.argmin(okch))
-                count(reasons[first + n_c:first + n_c + min(n_ok + 1, len(chain))])
-                for nx, ny, hn in chain[:n_ok]:
-                    _advance(st, (nx, ny), hn)
-                if n_ok < len(chain):  # the chain hit an obstacle
-                    if st[6] > 0:
-                        st[5] = True
-                        st[6] -= 1
-                    else:
-                        continue
-            if pol.remaining(st[3]) >= pol.min_step and st[4] < k_max:
-                still.append(i)
-        return still
-
+    # ------------------------------------------------------------------ rewards
     def rewards(self, origin, prefix, rollouts, tau):
         """(discounted, undiscounted) reward of each rollout from ``origin`` after a path with
-        features ``prefix``; the rollout's k-th leg (k = 0, 1, ...) is discounted by
-        ``eta ** (tau + 1 + k)``."""
-        legs0, legs1, owner, kidx = [], [], [], []
-        for i, wps in enumerate(rollouts):
-            prev = origin
-            for k, q in enumerate(wps):
-                legs0.append(prev)
-                legs1.append(q)
-                owner.append(i)
-                kidx.append(k)
-                prev = q
+        features ``prefix`` ((p, d) features, or a tree node: the features on its path); the
+        rollout's k-th leg (k = 0, 1, ...) is discounted by ``eta ** (tau + 1 + k)``."""
+        if not isinstance(rollouts, Rollouts):
+            rollouts = Rollouts.of(rollouts)
         n_roll = len(rollouts)
-        if not legs0:
+        if n_roll == 0 or not rollouts.n_wp.any():
             return np.zeros(n_roll), np.zeros(n_roll)
-        pts, counts = sample_legs(np.asarray(legs0, dtype=float), np.asarray(legs1, dtype=float),
-                                  self.spacing)
-        z = self.problem.features_w(pts)
-        good = np.isfinite(z).all(axis=1)
-        leg_of = np.repeat(np.arange(len(counts)), counts)
-        owner = np.asarray(owner)
-        kidx = np.asarray(kidx)
-        zs = np.where(good[:, None], z, 0.0)
+        o = np.asarray(origin, dtype=np.float64).reshape(1, 2)
+        n_wp = rollouts.n_wp
+        eta_pow = self._discount(int(tau) + 2 + int(n_wp.max()))
+        store, parent, f_lo, f_hi, node = self._prefix(prefix)
+        if self.table is not None:
+            return kernels.rollout_rewards(o[0, 0], o[0, 1], rollouts.wps, n_wp, self.spacing,
+                                           *self.table, store, parent, f_lo, f_hi, node,
+                                           eta_pow, int(tau))
         # each rollout's samples are contiguous: one group each
-        bounds = np.searchsorted(owner[leg_of], np.arange(n_roll + 1))
-        per_sample = farthest_first(zs, good, prefix, bounds)
-        per_sample[~np.isfinite(per_sample)] = 0.0
-        leg_reward = np.bincount(leg_of, weights=per_sample, minlength=len(counts))
-        w = self.eta ** (tau + 1 + kidx)
-        disc = np.bincount(owner, weights=w * leg_reward, minlength=n_roll)
-        undisc = np.bincount(owner, weights=leg_reward, minlength=n_roll)
-        return disc, undisc
+        pts, counts, bounds = self._samples(np.repeat(o, n_roll, axis=0), rollouts)
+        z = self._z(pts)
+        good = np.isfinite(z).all(axis=1)
+        per_sample = kernels.path_farthest(z, good, bounds, store, parent, f_lo, f_hi, node)
+        return kernels.rollout_returns(per_sample, counts, n_wp, eta_pow, int(tau))
+
+    def node_rewards(self, v, rollouts):
+        """:meth:`rewards` of rollouts from tree node ``v`` after its path."""
+        t = self.tree
+        tau = int(t._depth[v])
+        if self.table is None:
+            return self.rewards(t._xy[v], int(v), rollouts, tau)
+        eta_pow = t.eta_pow
+        if len(eta_pow) < tau + 2 + rollouts.wps.shape[1]:
+            eta_pow = t.discount(tau + 2 + rollouts.wps.shape[1])
+        return kernels.rollout_rewards(t._xy[v, 0], t._xy[v, 1], rollouts.wps, rollouts.n_wp,
+                                       self.spacing, *self.table, t._store, t._parent, t._f_lo,
+                                       t._f_hi, v, eta_pow, tau)
+
+    def _prefix(self, prefix):
+        """(store, parent, f_lo, f_hi, node) of a prefix: a tree node, or features (p, d)."""
+        if isinstance(prefix, (int, np.integer)):
+            t = self.tree
+            return t._store, t._parent, t._f_lo, t._f_hi, int(prefix)
+        prefix = np.ascontiguousarray(np.asarray(prefix, dtype=np.float64)
+                                      .reshape(-1, self.dim))
+        return (prefix, np.array([-1], dtype=np.int64), np.array([0], dtype=np.int64),
+                np.array([len(prefix)], dtype=np.int64), 0)
 
 
-def _advance(st, p1, heading):
-    x, y = st[0], st[1]
-    st[3] += math.hypot(p1[0] - x, p1[1] - y)
-    st[0], st[1], st[2] = float(p1[0]), float(p1[1]), heading
-    st[4] += 1
-    st[7].append((float(p1[0]), float(p1[1])))
+_NO_POINT = np.zeros(2)
+_NO_ENDS = np.zeros((0, 2))
