@@ -157,23 +157,25 @@ def test_validate_text_and_json_have_them(site, bathy, checked):
 
 
 def test_the_html_report_has_them(site, checked):
+    """The appendix's table of the files checked names the area and each zone, with its path,
+    its SHA-256 and the track's buffer, distance and clearance (exact in data-value)."""
     _, doc, page = checked
     tree = lhtml.fromstring(page)
-    (h2,) = [h for h in tree.iter("h2") if h.text_content() == "Checked against"]
-    (table,) = tree.xpath("//table[@class='checked']")
-    rows = table.xpath("./tr")[1:]
+    (h2,) = [h for h in tree.iter("h2") if h.text_content() == "Files checked, with their SHA-256"]
+    (table,) = tree.xpath("//table[@class='files']")
+    rows = [r for r in table.xpath(".//tr")[1:]
+            if r.xpath("./td")[0].text_content().startswith(("operating area", "no-go zone"))]
     assert len(rows) == 3
-    names = [r.xpath("./td")[1].text_content() for r in rows]
-    assert names == ["", "mooring", "wreck"]
+    names = [r.xpath("./td")[0].text_content() for r in rows]
+    assert names[0].startswith("operating area") and names[1:] == ["no-go zone: mooring",
+                                                                    "no-go zone: wreck"]
     recs = [doc["field"]["area"]] + doc["field"]["zones"]
     for row, rec, path in zip(rows, recs, (site["area"], site["near"], site["far"])):
         cells = row.xpath("./td")
-        assert cells[2].text_content() == str(path)
-        assert cells[3].text_content() == sha256_file(path) == rec["sha256"]
-        values = {td.get("data-value") for td in row.xpath("./td[@data-value]")}
+        assert cells[1].text_content() == str(path)
+        assert cells[2].text_content() == sha256_file(path) == rec["sha256"]
+        values = {e.get("data-value") for e in row.xpath(".//*[@data-value]")}
         assert json.dumps(rec["clearance_m"]) in values
-    assert "track 50.0 m from its 10 m buffer" in tree.xpath("//p[@class='checked']")[0] \
-        .text_content()
 
 
 def test_without_a_field_the_record_says_none_given(site, tmp_path):

@@ -278,7 +278,7 @@ def test_the_dataflash_log_gives_the_same_counts(tmp_path, which):
 def test_the_track_csv_gives_the_same_cross_track_errors(tmp_path, which):
     log = _full("track.csv") if which == "full" else LOCAL / "track_1hz.csv"
     d, _ = review_json(tmp_path, log)
-    assert d["log"]["kind"] == "csv" and d["images"]["taken"] is None
+    assert d["log"]["kind"] == "navlog" and d["images"]["taken"] is None
     assert d["progress"]["text"] == "28 of 28 NAV items"
     assert [i["how"] for i in d["progress"]["items"][:-1]] == ["mission_current"] * 27
     assert d["timing"]["end"] == "item 31 reached (surfaced)"

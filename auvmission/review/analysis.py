@@ -182,8 +182,10 @@ def _stats(values) -> dict:
 
 # ---------------------------------------------------------------------------- matching
 def _is_mavlink(mission) -> bool:
+    """Whether ``mission`` was read from a format of MAVLink mission items (one a MAVLink link
+    uploads: its item numbers are those an ArduPilot log reports)."""
     entry = formats.of(mission)
-    return entry is not None and entry.family == "mavlink"
+    return entry is not None and bool(entry.uploadable)
 
 
 def _check_vehicle_mission(dive: FlownDive, mission, mission_label: str, notes: list) -> None:
@@ -364,7 +366,7 @@ def review(dive: FlownDive, mission, vehicle=None, bathymetry=None, mission_path
     if not dive.auto:
         raise InputError(f"{dive.source}: the vehicle was never armed in AUTO in this log; a "
                          "review needs the log of a mission flown in AUTO")
-    if dive.kind != "csv" and not _is_mavlink(mission):
+    if dive.kind != "navlog" and not _is_mavlink(mission):
         raise InputError(f"{dive.source} is an ArduPilot log, whose item numbers are MAVLink "
                          f"mission items, but {label} is not a MAVLink mission; give the "
                          ".waypoints or .plan file that was uploaded")

@@ -59,7 +59,7 @@ from ..core.geo import from_lonlat
 
 ML = mavutil.mavlink
 #: Kinds of log, as :attr:`FlownDive.kind` names them.
-KINDS = ("tlog", "dataflash", "csv")
+KINDS = ("tlog", "dataflash", "navlog")
 #: A vehicle shallower than this (m) is at the surface (ArduSub's depth at the surface reads
 #: 0.1-0.4 m in GLOBAL_POSITION_INT and POS).
 SURFACE_M = 0.5
@@ -154,7 +154,7 @@ def _stem_kind(name: str) -> str | None:
     low = name.lower()
     if low.endswith(".gz"):
         low = low[:-3]
-    for ext, kind in ((".tlog", "tlog"), (".bin", "dataflash"), (".csv", "csv")):
+    for ext, kind in ((".tlog", "tlog"), (".bin", "dataflash"), (".csv", "navlog")):
         if low.endswith(ext):
             return kind
     return None
@@ -174,7 +174,7 @@ def _sniff(head: bytes) -> str | None:
     cols = [c.strip() for c in first.split(",")]
     if _column(cols, CSV_LAT) is not None and _column(cols, CSV_LON) is not None \
             and _column(cols, [n for n, _ in CSV_TIME]) is not None:
-        return "csv"
+        return "navlog"
     return None
 
 
@@ -239,7 +239,7 @@ def _plain_file(p: Path, kind: str):
     if not gz:
         yield p
         return
-    ext = {"tlog": ".tlog", "dataflash": ".BIN", "csv": ".csv"}[kind]
+    ext = {"tlog": ".tlog", "dataflash": ".BIN", "navlog": ".csv"}[kind]
     with tempfile.TemporaryDirectory(prefix="auvmission-log-") as tmp:
         out = Path(tmp) / ("log" + ext)
         try:
@@ -267,7 +267,7 @@ def read_log(path) -> FlownDive:
     if found is None:
         what = {"tlog": "a MAVLink telemetry log (no MAVLink message at its start)",
                 "dataflash": "an ArduPilot dataflash log (no dataflash header at its start)",
-                "csv": "a navigation-log CSV (its header names no time, lat and lon columns)",
+                "navlog": "a navigation-log CSV (its header names no time, lat and lon columns)",
                 None: "a flight log"}[named]
         raise InputError(f"{p}: not {what}; give a .tlog, a .BIN (or .BIN.gz) or a "
                          "navigation-log CSV with time_s, lat, lon and depth_m columns")
@@ -689,7 +689,7 @@ def read_csv(path, source: str | None = None) -> FlownDive:
                               (on, mode_ok and armed_ok)):
             column.append(value)
     name = ti[2]
-    dive = FlownDive(source=source, kind="csv", clock=f"the CSV's {name} column, in seconds",
+    dive = FlownDive(source=source, kind="navlog", clock=f"the CSV's {name} column, in seconds",
                      t_s=np.array(t), lat=np.array(lat), lon=np.array(lon), depth_m=np.array(depth),
                      item=np.array(item) if ii is not None else None, has_camera_events=False)
     order = np.argsort(dive.t_s, kind="stable")

@@ -31,14 +31,14 @@ STOP_TIMEOUT_S = 60
 #: name -> the command's arguments, OUT standing for its output folder
 COMMANDS = {
     "plan": ["plan", str(CROP), "--planner", "mcts", "--budget", "1500", "--iterations",
-             "2000000", "--restarts", "1", "-o", "OUT/plan.geojson"],
+             "800000", "--restarts", "1", "-o", "OUT/plan.geojson"],
     "export": ["export", str(CROP), "--vehicle", "bluerov2", "--budget", "1500", "--planner",
-               "rrt", "--iterations", "5000000", "--restarts", "1", "-o", "OUT/dive.waypoints"],
+               "rrt", "--iterations", "250000", "--restarts", "1", "-o", "OUT/dive.waypoints"],
     "features": ["features", str(CROP), "--kind", "encoded", "--train", "-o", "OUT/f.tif"],
     "campaign": ["campaign", str(CROP), "--dives", "3", "--budget", "1500", "--planner", "rrt",
-                 "--iterations", "400000", "--restarts", "1", "-o", "OUT/camp"],
+                 "--iterations", "250000", "--restarts", "1", "-o", "OUT/camp"],
     "evaluate": ["evaluate", str(CROP), "--budget", "1500", "--planners", "rrt", "--runs", "4",
-                 "--iterations", "400000", "--jobs", "2", "-o", "OUT/ev"],
+                 "--iterations", "250000", "--jobs", "2", "-o", "OUT/ev"],
 }
 #: Known gaps (case -> what happens): kept visible, not asserted away.
 KNOWN = {

@@ -303,8 +303,8 @@ def test_a_recovery_point_beyond_the_budget_says_how_far_it_is(bathy, tmp_path):
     res = run("plan", CROP, "--planner", "templates", "--budget", 300,
               "--launch", f"{x1 - 45:.1f},{y1 - 21:.1f}", "--recover",
               f"{x0 + 55:.1f},{y0 + 79:.1f}", *FAST, "-o", out)
-    assert_clean_error(res, "the recovery point is about", "shortest checked way",
-                       "300 m budget", "--budget")
+    assert_clean_error(res, "the recovery point is", "in a straight line", "300 m budget",
+                       "recovery_position", "--budget")
     assert "rejections: none" not in res.stderr
     assert not out.exists()
 
